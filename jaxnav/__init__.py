@@ -1,0 +1,16 @@
+"""jaxnav: JAX-vectorised batch planning for AGV navigation parameter sweeps.
+
+Data flow: maps -> Grid -> global planner (CPU A*) -> key nodes -> episode simulator (JAX DWA)
+-> sweep driver -> results store. See README.md and DESIGN.md.
+"""
+
+from jaxnav.errors import (ConfigError, JaxnavError, MapFormatError, PlanningError,
+                           ScenarioError)
+from jaxnav.grid import Grid
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError", "Grid", "JaxnavError", "MapFormatError", "PlanningError", "ScenarioError",
+    "__version__",
+]

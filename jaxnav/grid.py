@@ -1,0 +1,250 @@
+"""The occupancy grid every stage of jaxnav works on.
+
+Conventions (DESIGN §2): cells are ``(x, y)`` = (column, row), arrays are indexed ``occ[y, x]``,
+row 0 is the first line of a map file. Cell ``(x, y)`` covers ``[x*res, (x+1)*res) ×
+[y*res, (y+1)*res)`` in world metres; its centre is ``((x+0.5)*res, (y+0.5)*res)``. Everything
+outside the map counts as blocked: the map border is a wall.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numba
+import numpy as np
+
+from jaxnav.errors import MapFormatError
+
+#: Characters of a MovingAI ``.map`` row: passable and blocked.
+FREE_CHARS = frozenset(".GS")
+BLOCKED_CHARS = frozenset("@OTW")
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """A 2-D occupancy grid with metric resolution.
+
+    Attributes:
+        occupancy: bool array, shape ``(H, W)``, indexed ``[y, x]``; True = blocked.
+        resolution: cell side in metres (> 0).
+        meta: provenance (source file, generator and its parameters, ROS origin...); not used
+            by any computation.
+    """
+
+    occupancy: np.ndarray  # shape=(H, W), bool, [y, x]
+    resolution: float = 1.0  # m per cell
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        occ = np.asarray(self.occupancy)
+        if occ.ndim != 2 or occ.shape[0] == 0 or occ.shape[1] == 0:
+            raise MapFormatError(f"must be a non-empty 2-D array, got shape {occ.shape}",
+                                 field="occupancy")
+        if occ.dtype != bool:
+            if not (np.issubdtype(occ.dtype, np.integer) or np.issubdtype(occ.dtype, np.bool_)
+                    or np.issubdtype(occ.dtype, np.floating)):
+                raise MapFormatError(f"dtype {occ.dtype} is not boolean or numeric",
+                                     field="occupancy")
+            if np.issubdtype(occ.dtype, np.floating) and not np.all(np.isfinite(occ)):
+                raise MapFormatError("contains NaN or infinity", field="occupancy")
+            occ = occ != 0
+        occ = np.ascontiguousarray(occ)
+        occ.setflags(write=False)
+        object.__setattr__(self, "occupancy", occ)
+        res = self.resolution
+        try:
+            res = float(res)
+        except (TypeError, ValueError):
+            raise MapFormatError(f"must be a number, got {self.resolution!r}",
+                                 field="resolution") from None
+        if not math.isfinite(res) or res <= 0:
+            raise MapFormatError(f"must be a positive finite number, got {res}",
+                                 field="resolution")
+        object.__setattr__(self, "resolution", res)
+        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_rows(cls, rows: Sequence[str], resolution: float = 1.0, *, file=None,
+                  field_name: str = "rows", meta: Mapping[str, Any] | None = None) -> Grid:
+        """Build a grid from MovingAI-style character rows (row 0 is y = 0)."""
+        if isinstance(rows, str) or not isinstance(rows, Sequence) or len(rows) == 0:
+            raise MapFormatError("must be a non-empty list of strings", file=file,
+                                 field=field_name)
+        width = None
+        occ = []
+        for y, row in enumerate(rows):
+            if not isinstance(row, str):
+                raise MapFormatError(f"row {y} is not a string", file=file, field=field_name)
+            if width is None:
+                width = len(row)
+            if len(row) != width or width == 0:
+                raise MapFormatError(f"row {y} has {len(row)} characters, expected {width}"
+                                     " (ragged rows)", file=file, field=field_name)
+            bad = set(row) - FREE_CHARS - BLOCKED_CHARS
+            if bad:
+                raise MapFormatError(f"row {y} has unknown characters {sorted(bad)!r}",
+                                     file=file, field=field_name)
+            occ.append([c in BLOCKED_CHARS for c in row])
+        return cls(np.array(occ, dtype=bool), resolution, meta=meta or {})
+
+    def to_rows(self) -> list[str]:
+        """Rows of ``.`` (free) and ``@`` (blocked), row 0 first."""
+        return ["".join("@" if b else "." for b in row) for row in self.occupancy]
+
+    def with_occupancy(self, occupancy: np.ndarray) -> Grid:
+        """The same resolution and meta, other occupancy (e.g. with a new obstacle marked)."""
+        return Grid(occupancy, self.resolution, meta=self.meta)
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def height(self) -> int:
+        return self.occupancy.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.occupancy.shape[1]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)``."""
+        return self.occupancy.shape
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """World extent ``(width_m, height_m)``."""
+        return self.width * self.resolution, self.height * self.resolution
+
+    # ------------------------------------------------------------------ transforms
+    def in_bounds(self, cells) -> np.ndarray:
+        """Whether integer cells ``(..., 2)`` as ``(x, y)`` lie inside the map."""
+        c = np.asarray(cells)
+        return (c[..., 0] >= 0) & (c[..., 0] < self.width) & (c[..., 1] >= 0) & (
+            c[..., 1] < self.height)
+
+    def is_free(self, cells) -> np.ndarray:
+        """Whether cells ``(..., 2)`` are inside the map and not blocked."""
+        c = np.asarray(cells, dtype=np.int64)
+        inside = self.in_bounds(c)
+        xs = np.clip(c[..., 0], 0, self.width - 1)
+        ys = np.clip(c[..., 1], 0, self.height - 1)
+        return inside & ~self.occupancy[ys, xs]
+
+    def cell_to_world(self, cells) -> np.ndarray:
+        """Cell centres in metres, ``(..., 2)`` float64."""
+        return (np.asarray(cells, dtype=np.float64) + 0.5) * self.resolution
+
+    def world_to_cell(self, points) -> np.ndarray:
+        """The cell containing each world point, ``(..., 2)`` int64 (may lie outside the map)."""
+        return np.floor(np.asarray(points, dtype=np.float64) / self.resolution).astype(np.int64)
+
+    # ------------------------------------------------------------------ derived fields
+    @functools.cached_property
+    def distance_field(self) -> np.ndarray:
+        """Metres from each cell centre to the nearest blocked cell square, ``(H, W)`` float64.
+
+        Blocked cells hold 0. The area outside the map counts as blocked, so a free cell on the
+        border is ``res/2`` from the wall. Exact (not the centre-to-centre EDT): the distance to a
+        square is ``|max(|d| - res/2, 0)|`` per axis, and since that is monotone in ``|d|`` the
+        minimum separates into a row pass and a column pass.
+
+        For any point ``p`` in cell ``c``, ``distance_field[c] - |p - centre(c)|`` is a lower bound on
+        the clearance of ``p`` (the field is 1-Lipschitz), which is what the DWA relies on.
+        """
+        padded = np.ones((self.height + 2, self.width + 2), dtype=np.bool_)
+        padded[1:-1, 1:-1] = self.occupancy
+        d = _square_distance_field(padded)[1:-1, 1:-1] * self.resolution
+        d.setflags(write=False)
+        return d
+
+    @functools.cached_property
+    def integral_image(self) -> np.ndarray:
+        """Summed-area table of blocked cells, ``(H+1, W+1)`` int64: ``S[y, x]`` counts rows < y, cols < x."""
+        s = np.zeros((self.height + 1, self.width + 1), dtype=np.int64)
+        np.cumsum(np.cumsum(self.occupancy, axis=0, dtype=np.int64), axis=1, out=s[1:, 1:])
+        s.setflags(write=False)
+        return s
+
+    def obstacle_count(self, a, b) -> np.ndarray:
+        """Blocked cells in the rectangle with corner cells ``a`` and ``b`` (inclusive, any order).
+
+        O(1) per rectangle through the integral image; vectorised over leading axes of
+        ``a``/``b`` ``(..., 2)``. Corners are clipped to the map.
+        """
+        a = np.asarray(a, dtype=np.int64)
+        b = np.asarray(b, dtype=np.int64)
+        x0 = np.clip(np.minimum(a[..., 0], b[..., 0]), 0, self.width - 1)
+        x1 = np.clip(np.maximum(a[..., 0], b[..., 0]), 0, self.width - 1) + 1
+        y0 = np.clip(np.minimum(a[..., 1], b[..., 1]), 0, self.height - 1)
+        y1 = np.clip(np.maximum(a[..., 1], b[..., 1]), 0, self.height - 1) + 1
+        s = self.integral_image
+        return s[y1, x1] - s[y0, x1] - s[y1, x0] + s[y0, x0]
+
+    def obstacle_rate(self, a, b) -> np.ndarray:
+        """Paper eq. 2: blocked cells over the area of the rectangle spanned by cells ``a``, ``b``."""
+        a = np.asarray(a, dtype=np.int64)
+        b = np.asarray(b, dtype=np.int64)
+        area = (np.abs(a[..., 0] - b[..., 0]) + 1) * (np.abs(a[..., 1] - b[..., 1]) + 1)
+        return self.obstacle_count(a, b) / area
+
+    @property
+    def density(self) -> float:
+        """Fraction of blocked cells in the whole map."""
+        return float(self.occupancy.mean())
+
+    def __repr__(self) -> str:
+        return (f"Grid({self.width}x{self.height} cells, {self.resolution:g} m/cell, "
+                f"{100 * self.density:.1f}% blocked)")
+
+
+@numba.njit(cache=True)
+def _square_distance_field(blocked):
+    """Distance in cells from each cell centre to the nearest blocked unit square."""
+    h, w = blocked.shape
+    big = float(h + w + 1)
+    # Row pass: per cell, the 1-D distance (in cells, centre to centre) to the nearest blocked
+    # cell in the same row; then g(d) = max(d - 0.5, 0) is the per-axis distance to its square.
+    gx = np.empty((h, w), dtype=np.float64)
+    for y in range(h):
+        last = -1.0e9
+        for x in range(w):
+            if blocked[y, x]:
+                last = x
+            gx[y, x] = x - last
+        last = 1.0e9
+        for x in range(w - 1, -1, -1):
+            if blocked[y, x]:
+                last = x
+            d = last - x
+            if d < gx[y, x]:
+                gx[y, x] = d
+        for x in range(w):
+            d = gx[y, x]
+            gx[y, x] = max(d - 0.5, 0.0) if d < big else big
+    # Column pass: min over rows y' of gx[y', x]^2 + g(|y'-y|)^2, searching outwards and stopping
+    # once the row offset alone exceeds the best found.
+    out = np.empty((h, w), dtype=np.float64)
+    for x in range(w):
+        for y in range(h):
+            best = gx[y, x] * gx[y, x]
+            k = 1
+            while True:
+                gy = k - 0.5
+                if gy * gy >= best or (y - k < 0 and y + k >= h):
+                    break
+                if y - k >= 0:
+                    v = gx[y - k, x] * gx[y - k, x] + gy * gy
+                    if v < best:
+                        best = v
+                if y + k < h:
+                    v = gx[y + k, x] * gx[y + k, x] + gy * gy
+                    if v < best:
+                        best = v
+                k += 1
+            out[y, x] = math.sqrt(best)
+    return out
