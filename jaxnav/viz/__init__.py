@@ -1,0 +1,2 @@
+"""Plots (matplotlib, headless). One module per stage: ``paths`` (global plans), ``episode``
+(simulated runs)."""

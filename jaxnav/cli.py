@@ -1,0 +1,287 @@
+"""The ``jaxnav`` command line: thin over the library.
+
+Exit status: 0 success, 2 bad input (one line on stderr naming the file, field and problem; no
+traceback), 1 internal error. Set ``JAXNAV_DEBUG=1`` to see tracebacks of internal errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from jaxnav.errors import JaxnavError
+
+
+class UsageError(JaxnavError):
+    """Bad command-line usage (argparse's own complaints included)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        raise UsageError(f"{self.prog}: {message} (see --help)")
+
+
+def _cell(text: str, field: str) -> tuple[int, int]:
+    try:
+        x, y = (int(p) for p in text.split(","))
+    except ValueError:
+        raise UsageError(f"expected two integers X,Y, got {text!r}", field=field) from None
+    return x, y
+
+
+def _jsonable(x):
+    import numpy as np
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(_jsonable(obj), separators=(",", ":")))
+
+
+# ---------------------------------------------------------------------------------- plan
+def _astar_config(name: str, safety_distance: float | None):
+    from jaxnav.astar import AStarConfig
+    if name == "traditional":
+        return AStarConfig.traditional()
+    if name == "optimal":
+        return AStarConfig.optimal()
+    if safety_distance is None:
+        return AStarConfig.improved()
+    return AStarConfig.improved(safety_distance=safety_distance)
+
+
+def plan_summary(res) -> dict:
+    """The JSON view of a PlanResult (DESIGN §5 fields)."""
+    return {
+        "found": bool(res.found),
+        "length": res.length, "raw_length": res.raw_length, "expanded": res.expanded,
+        "turns": res.turns, "turn_angle_deg": res.turn_angle_deg,
+        "min_clearance": res.min_clearance, "plan_time_s": res.plan_time_s,
+        "cells": res.cells, "key_nodes": res.key_nodes,
+    }
+
+
+def cmd_plan(args) -> int:
+    from jaxnav.astar import plan
+    from jaxnav.maps import load_map
+    grid = load_map(args.map, resolution=args.resolution)
+    start, goal = _cell(args.start, "--start"), _cell(args.goal, "--goal")
+    planners = ["traditional", "improved"] if args.compare else [args.planner]
+    results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance))
+               for name in planners}
+    for name, res in results.items():
+        if args.json:
+            _print_json({"planner": name, "map": str(args.map), "start": start, "goal": goal,
+                         **plan_summary(res)})
+        elif res.found:
+            print(f"{name:12s} length {res.length:8.3f} m  turns {res.turns:3d}  "
+                  f"turn angle {res.turn_angle_deg:7.1f} deg  expanded {res.expanded:7d}  "
+                  f"clearance {res.min_clearance:6.3f} m  time {1e3 * res.plan_time_s:7.2f} ms  "
+                  f"key nodes {len(res.key_nodes)}")
+        else:
+            print(f"{name:12s} no path from {start} to {goal} (expanded {res.expanded})")
+    if args.plot:
+        from jaxnav.viz.paths import plot_plans
+        plot_plans(grid, results, args.plot, start=start, goal=goal)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- scen
+def cmd_scen(args) -> int:
+    import numpy as np
+    from jaxnav.astar import plan_many
+    from jaxnav.maps import load_map, load_scen
+    grid = load_map(args.map)
+    tasks = load_scen(args.scen)
+    if args.limit is not None:
+        tasks = tasks[: args.limit]
+    for t in tasks:
+        if (t.width, t.height) != (grid.width, grid.height):
+            raise JaxnavError(f"scenario is for a {t.width}x{t.height} map, {args.map} is "
+                              f"{grid.width}x{grid.height}", file=args.scen, field="width/height")
+    config = _astar_config(args.planner, None)
+    results = plan_many(grid, [t.start for t in tasks], [t.goal for t in tasks], config,
+                        workers=args.workers)
+    errors = []
+    for t, r in zip(tasks, results):
+        # MovingAI lengths are in cells; ours are metres at the map's resolution.
+        ours = r.length / grid.resolution if r.found else float("inf")
+        err = abs(ours - t.optimal_length)
+        errors.append(err)
+        if args.json:
+            _print_json({"bucket": t.bucket, "start": t.start, "goal": t.goal,
+                         "optimal_length": t.optimal_length, "length": ours,
+                         "abs_error": err, "expanded": r.expanded})
+    errors = np.asarray(errors, dtype=float)
+    matched = int(np.sum(errors <= args.tolerance))
+    summary = {"matched": matched, "total": len(tasks),
+               "max_abs_error": float(errors.max()) if len(errors) else 0.0}
+    if args.json:
+        _print_json(summary)
+    else:
+        print(f"{matched}/{len(tasks)} lengths match optimal_length within {args.tolerance:g} "
+              f"(max abs error {summary['max_abs_error']:.3g}) with planner {args.planner}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- generate
+def cmd_generate(args) -> int:
+    from jaxnav.maps import generate, save_map
+    if args.count < 1:
+        raise UsageError(f"must be >= 1, got {args.count}", field="--count")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    params = {}
+    if args.kind != "barn":
+        if args.resolution is not None:
+            params["resolution"] = args.resolution
+        if args.kind == "uniform":
+            params.update(width=args.size[0], height=args.size[1], density=args.density)
+        elif args.size_m is not None:
+            params["size_m"] = tuple(args.size_m)
+    if args.scenarios and args.kind in ("warehouse", "uniform"):
+        from jaxnav.sim.generator import generate_scenarios, write_scenarios
+        scenarios = generate_scenarios(args.kind, args.count, args.seed, **params)
+        paths = write_scenarios(scenarios, out)
+        print(f"wrote {len(paths)} scenarios to {out}/", file=sys.stderr)
+        return 0
+    grids = generate(args.kind, args.count, args.seed, **params)
+    for i, g in enumerate(grids):
+        save_map(g, out / f"{args.kind}_{args.seed}_{i:05d}.{args.format}")
+    print(f"wrote {len(grids)} {args.kind} maps to {out}/", file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- bench
+def cmd_bench(args) -> int:
+    if args.what == "astar":
+        from jaxnav.bench.astar import format_astar_table, run_astar_bench
+        result, table = run_astar_bench(quick=args.quick), format_astar_table
+    elif args.what == "dwa":
+        from jaxnav.bench.dwa import format_dwa_table, run_dwa_bench
+        result, table = run_dwa_bench(quick=args.quick), format_dwa_table
+    else:
+        from jaxnav.bench.sweep import format_sweep_table, run_sweep_bench
+        result, table = run_sweep_bench(quick=args.quick), format_sweep_table
+    if args.json:
+        _print_json(result)
+    else:
+        print(table(result))
+    return 0
+
+
+# ---------------------------------------------------------------------------------- demo
+def cmd_demo(args) -> int:
+    from jaxnav.demo import run_demo
+    run_demo(Path(args.out))
+    return 0
+
+
+# ---------------------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="jaxnav", description="Batch AGV navigation planning: improved A* + DWA, "
+                "vectorised with JAX for parameter sweeps. Run `jaxnav COMMAND --help`.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    s = sub.add_parser("plan", help="plan one global path on a map",
+                       description="Plan a global path with A* (cells are X,Y = column,row, "
+                       "0-based). An unreachable goal is reported as "no path" (found: false), not an error.")
+    s.add_argument("map", type=Path, help="map file: .map (MovingAI), .yaml (ROS) or .npy")
+    s.add_argument("--start", required=True, help="start cell X,Y")
+    s.add_argument("--goal", required=True, help="goal cell X,Y")
+    s.add_argument("--planner", choices=["traditional", "improved", "optimal"],
+                   default="improved", help="A* variant (default: improved)")
+    s.add_argument("--compare", action="store_true",
+                   help="run traditional and improved side by side (like the paper's Fig. 5)")
+    s.add_argument("--safety-distance", type=float, default=None,
+                   help="improved A*: smoothing safety distance D in metres (> resolution/2)")
+    s.add_argument("--resolution", type=float, default=None,
+                   help="override the map's cell size in metres")
+    s.add_argument("--json", action="store_true", help="one JSON object per planner")
+    s.add_argument("--plot", type=Path, default=None, help="write a PNG of map and paths")
+    s.set_defaults(func=cmd_plan)
+
+    s = sub.add_parser("scen", help="check planned lengths against a MovingAI .scen file",
+                       description="Plan every query of a MovingAI .scen file and compare the "
+                       "lengths with its optimal_length column.")
+    s.add_argument("map", type=Path)
+    s.add_argument("scen", type=Path)
+    s.add_argument("--planner", choices=["traditional", "improved", "optimal"],
+                   default="optimal", help="A* variant (default: optimal, the MovingAI rule)")
+    s.add_argument("--limit", type=int, default=None, help="only the first N queries")
+    s.add_argument("--workers", type=int, default=None, help="CPU workers (default: all)")
+    s.add_argument("--tolerance", type=float, default=1e-6, help="match tolerance (cells)")
+    s.add_argument("--json", action="store_true",
+                   help="a JSON line per query, then {matched, total, max_abs_error}")
+    s.set_defaults(func=cmd_scen)
+
+    s = sub.add_parser("generate", help="generate seeded random maps (and scenarios)",
+                       description="Generate reproducible maps: uniform random obstacles (the "
+                       "paper's setting), textile-warehouse layouts, or the BARN worlds.")
+    s.add_argument("--kind", choices=["warehouse", "uniform", "barn"], required=True)
+    s.add_argument("--count", type=int, required=True)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--format", choices=["map", "npy", "yaml"], default="map",
+                   help="map file format (default: MovingAI .map)")
+    s.add_argument("--resolution", type=float, default=None, help="cell size in metres")
+    s.add_argument("--size", type=int, nargs=2, default=(50, 50), metavar=("W", "H"),
+                   help="uniform: map size in cells (default 50 50)")
+    s.add_argument("--size-m", type=float, nargs=2, default=None, metavar=("W", "H"),
+                   help="warehouse: map size in metres (default 24 24)")
+    s.add_argument("--density", type=float, default=0.25, help="uniform: obstacle density")
+    s.add_argument("--scenarios", action="store_true",
+                   help="write jaxnav-scenario/1 JSON files with moving obstacles")
+    s.set_defaults(func=cmd_generate)
+
+    s = sub.add_parser("bench", help="measure speed (the one place that measures)")
+    s.add_argument("what", choices=["astar", "dwa", "sweep"])
+    s.add_argument("--quick", action="store_true", help="fewer repetitions")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_bench)
+
+    s = sub.add_parser("demo", help="the main job of `make demo`")
+    s.add_argument("--out", type=Path, default=Path("out"))
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except JaxnavError as e:
+        print(f"jaxnav: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("jaxnav: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # internal error: short message unless debugging
+        if os.environ.get("JAXNAV_DEBUG"):
+            raise
+        print(f"jaxnav: internal error: {type(e).__name__}: {e} (set JAXNAV_DEBUG=1 for a "
+              "traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""The main job behind ``make demo``: a warehouse map, traditional vs improved A*, a figure and a
+metrics table in ``out/``."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+METRICS = ("length", "turns", "turn_angle_deg", "expanded", "min_clearance", "plan_time_s")
+
+
+def _say(msg: str) -> None:
+    print(f"[demo] {msg}", file=sys.stderr, flush=True)
+
+
+def plan_comparison(out: Path, seed: int = 0) -> dict:
+    """Plan traditional and improved A* on one generated warehouse map; write PNG, CSV, Markdown."""
+    from jaxnav.astar import AStarConfig, plan
+    from jaxnav.maps import random_start_goal, save_map, warehouse
+    from jaxnav.viz.paths import plot_plans
+
+    grid = warehouse(seed)
+    rng = np.random.default_rng(seed)
+    start, goal = random_start_goal(grid, rng, min_distance_m=0.6 * min(grid.size_m))
+    start, goal = tuple(int(v) for v in start), tuple(int(v) for v in goal)
+    results = {"traditional": plan(grid, start, goal, AStarConfig.traditional()),
+               "improved": plan(grid, start, goal, AStarConfig.improved())}
+    save_map(grid, out / "warehouse.map")
+    png = plot_plans(grid, results, out / "astar_paths.png", start=start, goal=goal,
+                     title=f"warehouse seed {seed}: traditional vs improved A*")
+    rows = [{"planner": name, **{m: getattr(r, m) for m in METRICS}}
+            for name, r in results.items()]
+    with open(out / "astar_metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["planner", *METRICS])
+        w.writeheader()
+        w.writerows(rows)
+    md = ["| planner | length (m) | turns | turn angle (deg) | expanded | min clearance (m) "
+          "| plan time (ms) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        md.append(f"| {r['planner']} | {r['length']:.2f} | {r['turns']} | "
+                  f"{r['turn_angle_deg']:.1f} | {r['expanded']} | {r['min_clearance']:.3f} | "
+                  f"{1e3 * r['plan_time_s']:.2f} |")
+    (out / "astar_metrics.md").write_text("\n".join(md) + "\n")
+    _say(f"start {start} goal {goal} on {grid!r}")
+    print("\n".join(md))
+    return {"png": png, "table": out / "astar_metrics.md"}
+
+
+def run_demo(out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    _say("planning traditional and improved A* on a generated warehouse map ...")
+    files = plan_comparison(out)
+    _say(f"done. Figure: {files['png']}  Metrics: {files['table']}  (all output in {out}/)")
