@@ -1,0 +1,439 @@
+"""Sweep definitions: the TOML a user writes, validated into a frozen :class:`SweepConfig`.
+
+A sweep file (see ``sweeps/*.toml`` for commented examples)::
+
+    [scenarios]                      # what to drive on
+    generator = "warehouse"          # warehouse | uniform | barn ... or: files = "dir/*.json"
+    count = 2000
+    seed = 0
+    [planner]
+    name = "improved"                # improved | traditional
+    [search]
+    method = "grid"                  # grid | random (| gradient: not implemented yet)
+    samples = 64                     # random only
+    seed = 0
+    [search.space]                   # any DWAParams field
+    alpha = [0.02, 0.05, 0.1]        # a list: these values
+    delta = {lo = 0.1, hi = 0.4, num = 4}           # a range (grid needs num)
+    gamma = {lo = 0.01, hi = 1.0, log = true}       # log-uniform (random) / geometric (grid)
+    [params]                         # optional: base values of fields not swept
+    goal_tolerance = 0.3
+    [objective]                      # score = sum of weight * per-episode metric
+    success = 1.0
+    travel_time = -0.01
+    collision = -1.0
+    [run]                            # optional
+    chunk_episodes = 512             # episodes per chunk file (default: sized to memory_mb)
+    memory_mb = 2048
+
+Every key is checked; unknown keys, wrong types, NaN/inf, empty spaces, ``lo > hi``, negative
+counts and globs that match nothing raise :class:`jaxnav.errors.ConfigError` naming the file and
+the dotted key path (``search.space.alpah``).
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxnav.dwa.types import DWAParams
+from jaxnav.errors import ConfigError
+
+#: Every DWAParams field a sweep may vary, and its default (the paper's baseline).
+PARAM_NAMES: tuple[str, ...] = DWAParams._fields
+
+GENERATORS = ("warehouse", "uniform", "barn")
+PLANNERS = ("improved", "traditional")
+METHODS = ("grid", "random", "gradient")
+
+#: Per-episode metrics an objective may weigh; all are numeric (booleans count as 0/1). The
+#: evaluator adapter (:mod:`jaxnav.sweep.evaluate`) guarantees each is a column of the results.
+EPISODE_METRICS: tuple[str, ...] = (
+    "success", "collision", "timeout", "stuck", "no_path",
+    "travel_time", "path_length", "min_clearance", "steps",
+    "global_path_length", "key_nodes",
+)
+
+DEFAULT_OBJECTIVE = {"success": 1.0, "travel_time": -0.01, "collision": -1.0}
+
+#: Default memory budget for one chunk of episodes (results plus the simulator's working set).
+DEFAULT_MEMORY_MB = 2048
+
+BARN_WORLDS = 300
+
+
+# ------------------------------------------------------------------------------ value types
+@dataclass(frozen=True)
+class Dimension:
+    """One axis of the search space.
+
+    ``values`` (a list in the TOML) or a range ``[lo, hi]``: uniform, or log-uniform with
+    ``log``; for grid search a range becomes ``num`` points (linear or geometric spacing).
+    """
+
+    name: str
+    values: tuple[float, ...] | None = None
+    lo: float | None = None
+    hi: float | None = None
+    log: bool = False
+    num: int | None = None
+
+    @property
+    def is_range(self) -> bool:
+        return self.values is None
+
+    def to_dict(self) -> dict:
+        if self.values is not None:
+            return {"values": list(self.values)}
+        d: dict[str, Any] = {"lo": self.lo, "hi": self.hi, "log": self.log}
+        if self.num is not None:
+            d["num"] = self.num
+        return d
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """Where the scenarios come from: a generator (``kind``, ``count``, ``seed``) or files."""
+
+    generator: str | None = None
+    count: int = 0
+    seed: int = 0
+    files: tuple[str, ...] = ()  # absolute paths, sorted
+    pattern: str | None = None  # the glob as written
+    data_dir: str | None = None  # barn only: folder with grid_files/ and path_files/
+    options: tuple[tuple[str, Any], ...] = ()  # generator keyword arguments
+
+    @property
+    def n_scenarios(self) -> int:
+        return len(self.files) if self.files else self.count
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A validated sweep. Frozen; :meth:`to_dict` is what the manifest stores and hashes."""
+
+    scenarios: ScenarioSpec
+    planner: str = "improved"
+    method: str = "grid"
+    samples: int = 64
+    search_seed: int = 0
+    space: tuple[Dimension, ...] = ()
+    base_params: tuple[tuple[str, float], ...] = ()  # every DWAParams field: default or [params]
+    objective: tuple[tuple[str, float], ...] = tuple(DEFAULT_OBJECTIVE.items())
+    chunk_episodes: int | None = None  # None: sized from memory_mb by the evaluator
+    memory_mb: int = DEFAULT_MEMORY_MB
+    name: str | None = None
+    source: str | None = None  # the TOML file, if any (not hashed: a copy elsewhere resumes)
+    extra: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def swept(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.space)
+
+    @property
+    def base(self) -> dict[str, float]:
+        return dict(self.base_params)
+
+    def to_dict(self) -> dict:
+        """Plain JSON: the normalised configuration (files with their content hashes)."""
+        sc = self.scenarios
+        scen: dict[str, Any]
+        if sc.files:
+            scen = {"files": [_file_entry(p) for p in sc.files], "pattern": sc.pattern}
+        else:
+            scen = {"generator": sc.generator, "count": sc.count, "seed": sc.seed,
+                    "options": dict(sc.options)}
+            if sc.generator == "barn":
+                scen["data_dir"] = sc.data_dir
+        return {
+            "format": "jaxnav-sweep/1",
+            "name": self.name,
+            "scenarios": scen,
+            "planner": self.planner,
+            "search": {"method": self.method, "samples": self.samples, "seed": self.search_seed,
+                       "space": {d.name: d.to_dict() for d in self.space}},
+            "params": dict(self.base_params),
+            "objective": dict(self.objective),
+            "run": {"chunk_episodes": self.chunk_episodes, "memory_mb": self.memory_mb},
+        }
+
+    def config_hash(self) -> str:
+        """sha256 of the normalised config: equal hashes = the same rows (resume checks it)."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _file_entry(path: str) -> dict:
+    data = Path(path).read_bytes()
+    return {"path": path, "sha256": hashlib.sha256(data).hexdigest()}
+
+
+# ------------------------------------------------------------------------------ loading
+def load_sweep_config(path) -> SweepConfig:
+    """Read and validate a sweep TOML. Relative paths in it are relative to its folder."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("sweep file not found", file=path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"cannot parse TOML: {e}", file=path) from None
+    except UnicodeDecodeError:
+        raise ConfigError("not a UTF-8 text file", file=path) from None
+    return parse_sweep_config(data, file=path, base_dir=path.parent)
+
+
+def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
+    """Validate a sweep given as a dict (the parsed TOML)."""
+    v = _Validator(file)
+    base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+    v.table(data, "")
+    v.keys(data, "", {"name", "description", "scenarios", "planner", "search", "params",
+                      "objective", "run"})
+    name = v.opt_str(data, "name", "")
+    v.opt_str(data, "description", "")
+
+    scen = _parse_scenarios(v, data.get("scenarios"), base_dir)
+
+    planner_t = data.get("planner", {})
+    v.table(planner_t, "planner")
+    v.keys(planner_t, "planner", {"name"})
+    planner = planner_t.get("name", "improved")
+    v.choice(planner, "planner.name", PLANNERS)
+
+    search_t = data.get("search")
+    if search_t is None:
+        raise ConfigError("missing section [search]", file=file, field="search")
+    v.table(search_t, "search")
+    v.keys(search_t, "search", {"method", "samples", "seed", "space"})
+    method = search_t.get("method", "grid")
+    v.choice(method, "search.method", METHODS)
+    if method == "gradient":
+        try:
+            import jaxnav.sweep.gradient  # noqa: F401
+        except ImportError:
+            raise ConfigError("method 'gradient' is not implemented yet (use grid or random)",
+                              file=file, field="search.method") from None
+        raise ConfigError("method 'gradient' is run by jaxnav.sweep.gradient, not by run_sweep",
+                          file=file, field="search.method")
+    samples = v.int(search_t.get("samples", 64), "search.samples", lo=1)
+    search_seed = v.int(search_t.get("seed", 0), "search.seed", lo=0)
+
+    params_t = data.get("params", {})
+    v.table(params_t, "params")
+    # DWAParams stores float32; its shortest float32 repr gives back the decimal default (0.1)
+    base = {k: float(str(np.float32(x))) for k, x in DWAParams.default().to_dict().items()}
+    for k, x in params_t.items():
+        if k not in base:
+            raise ConfigError(f"unknown parameter (known: {', '.join(PARAM_NAMES)})",
+                              file=file, field=f"params.{k}")
+        base[k] = v.number(x, f"params.{k}")
+    v.params_ok(base, "params")
+
+    space = _parse_space(v, search_t.get("space"), method, base)
+    for d in space:
+        if d.name in params_t:
+            raise ConfigError(f"'{d.name}' is both swept (search.space) and fixed ([params])",
+                              file=file, field=f"params.{d.name}")
+
+    obj_t = data.get("objective", DEFAULT_OBJECTIVE)
+    v.table(obj_t, "objective")
+    if not obj_t:
+        raise ConfigError("empty objective: give at least one metric weight", file=file,
+                          field="objective")
+    objective = []
+    for k, x in obj_t.items():
+        if k not in EPISODE_METRICS:
+            raise ConfigError(f"unknown metric (known: {', '.join(EPISODE_METRICS)})",
+                              file=file, field=f"objective.{k}")
+        objective.append((k, v.number(x, f"objective.{k}")))
+
+    run_t = data.get("run", {})
+    v.table(run_t, "run")
+    v.keys(run_t, "run", {"chunk_episodes", "memory_mb"})
+    chunk = run_t.get("chunk_episodes")
+    chunk = None if chunk is None else v.int(chunk, "run.chunk_episodes", lo=1)
+    memory_mb = v.int(run_t.get("memory_mb", DEFAULT_MEMORY_MB), "run.memory_mb", lo=64)
+
+    return SweepConfig(scenarios=scen, planner=planner, method=method, samples=samples,
+                       search_seed=search_seed, space=tuple(space),
+                       base_params=tuple((k, float(base[k])) for k in PARAM_NAMES),
+                       objective=tuple(objective), chunk_episodes=chunk, memory_mb=memory_mb,
+                       name=name, source=None if file is None else os.fspath(file))
+
+
+def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
+    if t is None:
+        raise ConfigError("missing section [scenarios]", file=v.file, field="scenarios")
+    v.table(t, "scenarios")
+    v.keys(t, "scenarios", {"generator", "count", "seed", "files", "data_dir", "options"})
+    if "files" in t:
+        for k in ("generator", "count", "seed", "data_dir", "options"):
+            if k in t:
+                raise ConfigError("give either files or a generator, not both", file=v.file,
+                                  field=f"scenarios.{k}")
+        pattern = t["files"]
+        if not isinstance(pattern, str) or not pattern.strip():
+            raise ConfigError(f"must be a glob string, got {pattern!r}", file=v.file,
+                              field="scenarios.files")
+        full = pattern if os.path.isabs(pattern) else os.fspath(base_dir / pattern)
+        matches = sorted(os.path.abspath(p) for p in glob.glob(full, recursive=True)
+                         if os.path.isfile(p))
+        if not matches:
+            raise ConfigError(f"glob {pattern!r} matches no file (relative to {base_dir})",
+                              file=v.file, field="scenarios.files")
+        return ScenarioSpec(files=tuple(matches), pattern=pattern)
+    if "generator" not in t:
+        raise ConfigError("give a generator (warehouse|uniform|barn) or files", file=v.file,
+                          field="scenarios.generator")
+    gen = t["generator"]
+    v.choice(gen, "scenarios.generator", GENERATORS)
+    default_count = BARN_WORLDS if gen == "barn" else None
+    if "count" not in t and default_count is None:
+        raise ConfigError("missing (number of scenarios)", file=v.file, field="scenarios.count")
+    count = v.int(t.get("count", default_count), "scenarios.count", lo=1)
+    seed = v.int(t.get("seed", 0), "scenarios.seed", lo=0)
+    options = t.get("options", {})
+    v.table(options, "scenarios.options")
+    for k, x in options.items():
+        if isinstance(x, float) and not math.isfinite(x):
+            raise ConfigError(f"must be finite, got {x}", file=v.file,
+                              field=f"scenarios.options.{k}")
+    data_dir = None
+    if gen == "barn":
+        if count > BARN_WORLDS:
+            raise ConfigError(f"BARN has {BARN_WORLDS} worlds, got count = {count}",
+                              file=v.file, field="scenarios.count")
+        if "data_dir" in t:
+            dd = t["data_dir"]
+            if not isinstance(dd, str):
+                raise ConfigError(f"must be a path string, got {dd!r}", file=v.file,
+                                  field="scenarios.data_dir")
+            d = Path(dd) if os.path.isabs(dd) else base_dir / dd
+        else:
+            from jaxnav.maps.bench_data import barn_dir
+            d = barn_dir()
+            if d is None:
+                raise ConfigError("BARN data not found: set scenarios.data_dir or "
+                                  "JAXNAV_BENCH_DIR", file=v.file, field="scenarios.data_dir")
+        if not (d / "grid_files").is_dir() or not (d / "path_files").is_dir():
+            raise ConfigError(f"{d} has no grid_files/ and path_files/", file=v.file,
+                              field="scenarios.data_dir")
+        data_dir = os.path.abspath(d)
+    elif "data_dir" in t:
+        raise ConfigError("only for generator = \"barn\"", file=v.file,
+                          field="scenarios.data_dir")
+    return ScenarioSpec(generator=gen, count=count, seed=seed, data_dir=data_dir,
+                        options=tuple(sorted(options.items())))
+
+
+def _parse_space(v: _Validator, t, method: str, base: dict) -> list[Dimension]:
+    if t is None:
+        raise ConfigError("missing: the parameters to vary", file=v.file, field="search.space")
+    v.table(t, "search.space")
+    if not t:
+        raise ConfigError("empty search space: vary at least one parameter", file=v.file,
+                          field="search.space")
+    dims = []
+    for name, spec in t.items():
+        key = f"search.space.{name}"
+        if name not in PARAM_NAMES:
+            raise ConfigError(f"unknown parameter (known: {', '.join(PARAM_NAMES)})",
+                              file=v.file, field=key)
+        if isinstance(spec, list):
+            if not spec:
+                raise ConfigError("empty list of values", file=v.file, field=key)
+            vals = tuple(v.number(x, f"{key}[{i}]") for i, x in enumerate(spec))
+            for i, x in enumerate(vals):
+                v.params_ok({**base, name: x}, f"{key}[{i}]")
+            dims.append(Dimension(name, values=vals))
+        elif isinstance(spec, dict):
+            v.keys(spec, key, {"lo", "hi", "log", "num"})
+            for k in ("lo", "hi"):
+                if k not in spec:
+                    raise ConfigError("a range needs both lo and hi", file=v.file,
+                                      field=f"{key}.{k}")
+            lo = v.number(spec["lo"], f"{key}.lo")
+            hi = v.number(spec["hi"], f"{key}.hi")
+            if lo > hi:
+                raise ConfigError(f"lo ({lo}) > hi ({hi})", file=v.file, field=f"{key}.lo")
+            log = spec.get("log", False)
+            if not isinstance(log, bool):
+                raise ConfigError(f"must be true or false, got {log!r}", file=v.file,
+                                  field=f"{key}.log")
+            if log and lo <= 0:
+                raise ConfigError(f"log range needs lo > 0, got {lo}", file=v.file,
+                                  field=f"{key}.lo")
+            num = spec.get("num")
+            if num is not None:
+                num = v.int(num, f"{key}.num", lo=1)
+            elif method == "grid":
+                raise ConfigError("a range in a grid search needs num (number of points)",
+                                  file=v.file, field=f"{key}.num")
+            v.params_ok({**base, name: lo}, f"{key}.lo")
+            v.params_ok({**base, name: hi}, f"{key}.hi")
+            dims.append(Dimension(name, lo=lo, hi=hi, log=log, num=num))
+        else:
+            raise ConfigError("must be a list of values or a table {lo, hi}", file=v.file,
+                              field=key)
+    return dims
+
+
+class _Validator:
+    """Small type checks whose errors name the file and the dotted key path."""
+
+    def __init__(self, file):
+        self.file = file
+
+    def fail(self, problem, key):
+        raise ConfigError(problem, file=self.file, field=key or None)
+
+    def table(self, t, key):
+        if not isinstance(t, dict):
+            self.fail(f"must be a table, got {type(t).__name__}", key)
+
+    def keys(self, t, key, allowed):
+        for k in t:
+            if k not in allowed:
+                self.fail(f"unknown key (allowed: {', '.join(sorted(allowed))})",
+                          f"{key}.{k}" if key else k)
+
+    def opt_str(self, t, k, key):
+        x = t.get(k)
+        if x is not None and not isinstance(x, str):
+            self.fail(f"must be a string, got {x!r}", f"{key}.{k}" if key else k)
+        return x
+
+    def choice(self, x, key, options):
+        if not isinstance(x, str) or x not in options:
+            self.fail(f"must be one of {', '.join(options)}, got {x!r}", key)
+
+    def number(self, x, key) -> float:
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            self.fail(f"must be a number, got {x!r}", key)
+        x = float(x)
+        if not math.isfinite(x):
+            self.fail(f"must be finite, got {x}", key)
+        return x
+
+    def int(self, x, key, lo=None) -> int:
+        if isinstance(x, bool) or not isinstance(x, int):
+            self.fail(f"must be an integer, got {x!r}", key)
+        if lo is not None and x < lo:
+            self.fail(f"must be >= {lo}, got {x}", key)
+        return int(x)
+
+    def params_ok(self, values: dict, key):
+        try:
+            DWAParams.from_dict(values)
+        except ConfigError as e:
+            self.fail(f"{e.field}: {e.problem}" if e.field else e.problem, key)

@@ -1,0 +1,38 @@
+"""The Ray backend gives the same rows as the local one (a local Ray instance, 2 CPUs)."""
+
+import pytest
+
+pytest.importorskip("pyarrow")
+pd = pytest.importorskip("pandas")
+ray = pytest.importorskip("ray")
+
+from jaxnav.sweep import load_results, run_sweep  # noqa: E402
+from jaxnav.sweep.synthetic import SyntheticEvaluator  # noqa: E402
+
+CFG = {
+    "scenarios": {"generator": "warehouse", "count": 25, "seed": 2},
+    "search": {"method": "random", "samples": 6, "seed": 3,
+               "space": {"alpha": {"lo": 0.01, "hi": 0.2, "log": True},
+                         "gamma": {"lo": 0.0, "hi": 0.3}}},
+    "run": {"chunk_episodes": 16},
+}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_ray_equals_local(tmp_path, local_ray):
+    ev = SyntheticEvaluator()
+    local = run_sweep(CFG, tmp_path / "local", quiet=True, evaluator=ev, plots=False)
+    remote = run_sweep(CFG, tmp_path / "ray", backend="ray", quiet=True, evaluator=ev,
+                       plots=False)
+    assert remote.chunks_run == local.chunks_run == 10
+    pd.testing.assert_frame_equal(load_results(tmp_path / "ray"),
+                                  load_results(tmp_path / "local"))
+    assert remote.best == local.best
+    # the driver's instance is still up: run_sweep does not stop a Ray it did not start
+    assert ray.is_initialized()
