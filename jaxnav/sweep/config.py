@@ -8,6 +8,8 @@ A sweep file (see ``sweeps/*.toml`` for commented examples)::
     seed = 0
     [planner]
     name = "improved"                # improved | traditional
+    astar_safety_distance = "safety_distance"   # A* smoothing D: the point's safety_distance,
+                                     # "robot" (radius + half a cell, as jaxnav simulate), or m
     [search]
     method = "grid"                  # grid | random (| gradient: not implemented yet)
     samples = 64                     # random only
@@ -53,14 +55,19 @@ PARAM_NAMES: tuple[str, ...] = DWAParams._fields
 
 GENERATORS = ("warehouse", "uniform", "barn")
 PLANNERS = ("improved", "traditional")
+#: How the improved A*'s smoothing safety distance D is chosen (``[planner]
+#: astar_safety_distance``): "safety_distance" = the point's DWAParams.safety_distance (so sweeping
+#: it re-plans), "robot" = robot radius + half a cell (what ``jaxnav simulate`` uses), or metres.
+ASTAR_D_MODES = ("safety_distance", "robot")
 METHODS = ("grid", "random", "gradient")
 
 #: Per-episode metrics an objective may weigh; all are numeric (booleans count as 0/1). The
 #: evaluator adapter (:mod:`jaxnav.sweep.evaluate`) guarantees each is a column of the results.
 EPISODE_METRICS: tuple[str, ...] = (
-    "success", "collision", "timeout", "stuck", "no_path",
-    "travel_time", "path_length", "min_clearance", "steps",
-    "global_path_length", "key_nodes",
+    "success", "collision", "timeout", "stuck", "no_path", "truncated",
+    "travel_time", "path_length", "min_clearance", "min_static_clearance",
+    "min_obstacle_clearance", "steps", "recovering_steps", "max_stall_s", "turn_angle_deg",
+    "final_goal_distance", "plan_length", "plan_expanded", "key_nodes",
 )
 
 DEFAULT_OBJECTIVE = {"success": 1.0, "travel_time": -0.01, "collision": -1.0}
@@ -123,6 +130,7 @@ class SweepConfig:
 
     scenarios: ScenarioSpec
     planner: str = "improved"
+    astar_safety_distance: str | float = "safety_distance"
     method: str = "grid"
     samples: int = 64
     search_seed: int = 0
@@ -158,7 +166,8 @@ class SweepConfig:
             "format": "jaxnav-sweep/1",
             "name": self.name,
             "scenarios": scen,
-            "planner": self.planner,
+            "planner": {"name": self.planner,
+                        "astar_safety_distance": self.astar_safety_distance},
             "search": {"method": self.method, "samples": self.samples, "seed": self.search_seed,
                        "space": {d.name: d.to_dict() for d in self.space}},
             "params": dict(self.base_params),
@@ -206,9 +215,16 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
 
     planner_t = data.get("planner", {})
     v.table(planner_t, "planner")
-    v.keys(planner_t, "planner", {"name"})
+    v.keys(planner_t, "planner", {"name", "astar_safety_distance"})
     planner = planner_t.get("name", "improved")
     v.choice(planner, "planner.name", PLANNERS)
+    astar_d = planner_t.get("astar_safety_distance", "safety_distance")
+    if isinstance(astar_d, str):
+        v.choice(astar_d, "planner.astar_safety_distance", ASTAR_D_MODES)
+    else:
+        astar_d = v.number(astar_d, "planner.astar_safety_distance")
+        if astar_d <= 0:
+            v.fail(f"must be > 0 (metres), got {astar_d}", "planner.astar_safety_distance")
 
     search_t = data.get("search")
     if search_t is None:
@@ -264,7 +280,8 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
     chunk = None if chunk is None else v.int(chunk, "run.chunk_episodes", lo=1)
     memory_mb = v.int(run_t.get("memory_mb", DEFAULT_MEMORY_MB), "run.memory_mb", lo=64)
 
-    return SweepConfig(scenarios=scen, planner=planner, method=method, samples=samples,
+    return SweepConfig(scenarios=scen, planner=planner, astar_safety_distance=astar_d,
+                       method=method, samples=samples,
                        search_seed=search_seed, space=tuple(space),
                        base_params=tuple((k, float(base[k])) for k in PARAM_NAMES),
                        objective=tuple(objective), chunk_episodes=chunk, memory_mb=memory_mb,

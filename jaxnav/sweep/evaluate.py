@@ -16,10 +16,18 @@ stand-in (:class:`jaxnav.sweep.synthetic.SyntheticEvaluator`) can replace the si
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import io
+import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from jaxnav.errors import ConfigError
 
 
 @dataclass
@@ -48,19 +56,354 @@ def default_evaluator():
     return SimEvaluator()
 
 
+# ------------------------------------------------------------------------------ scenarios
+#: BARN time limit: ``BARN_TIME_BASE_S + BARN_TIME_FACTOR * L / v_max`` for the reference path
+#: length L (m), in the spirit of the BARN score's clip at 8 x the optimal time.
+BARN_TIME_BASE_S = 15.0
+BARN_TIME_FACTOR = 4.0
+
+
+def barn_scenarios(count: int, data_dir=None, v_max: float = 1.0):
+    """Scenarios on BARN worlds ``0 .. count-1``: start and goal are the first and last cells of
+    the world's reference path, the start heading points along the path's first step, no moving
+    obstacles (BARN's worlds are static), time limit from the reference length (see above)."""
+    from jaxnav.maps import barn, barn_start_goal
+    from jaxnav.sim.scenario import Scenario
+    out = []
+    for i in range(count):
+        grid = barn(i, data_dir)
+        (sx, sy), (gx, gy) = barn_start_goal(i, data_dir)
+        ref = np.asarray(grid.meta["reference_path"], dtype=np.int64).reshape(-1, 2)
+        nxt = ref[min(len(ref) - 1, 3)] if len(ref) > 1 else np.array([gx, gy])
+        start = grid.cell_to_world((sx, sy))
+        d = grid.cell_to_world(nxt) - start
+        theta = float(math.atan2(d[1], d[0])) if np.any(d) else 0.0
+        length = float(grid.meta.get("path_length_m_runpy") or
+                       np.hypot(*np.diff(grid.cell_to_world(ref), axis=0).T).sum())
+        limit = float(math.ceil(BARN_TIME_BASE_S + BARN_TIME_FACTOR * length / v_max))
+        goal = grid.cell_to_world((gx, gy))
+        out.append(Scenario(grid=grid, start=(float(start[0]), float(start[1]), theta),
+                            goal=(float(goal[0]), float(goal[1])), obstacles=(),
+                            time_limit=limit, name=f"barn-{i:03d}"))
+    return out
+
+
+def load_scenarios(cfg) -> tuple[list, np.ndarray]:
+    """The config's scenarios and their ``seed`` column (-1 where none: files, BARN)."""
+    sc = cfg.scenarios
+    if sc.files:
+        from jaxnav.sim.scenario import load_scenario
+        scenarios = [load_scenario(p) for p in sc.files]
+        return scenarios, np.full(len(scenarios), -1, np.int64)
+    if sc.generator == "barn":
+        return barn_scenarios(sc.count, sc.data_dir), np.full(sc.count, -1, np.int64)
+    from jaxnav.sim.generator import generate_scenarios
+    try:
+        scenarios = generate_scenarios(sc.generator, sc.count, sc.seed, **dict(sc.options))
+    except TypeError as e:  # an unknown generator option
+        raise ConfigError(str(e), file=cfg.source, field="scenarios.options") from None
+    except ConfigError as e:
+        raise ConfigError(e.problem, file=cfg.source,
+                          field=f"scenarios.options.{e.field}" if e.field else
+                          "scenarios") from None
+    return scenarios, np.full(sc.count, sc.seed, np.int64)
+
+
+# ------------------------------------------------------------------------------ global paths
+@dataclass
+class PlanSet:
+    """Global plans of all S scenarios for one safety distance D."""
+
+    found: np.ndarray  # shape=(S,), bool
+    key_nodes: list  # S arrays (M_i, 2), float64, m
+    length: np.ndarray  # shape=(S,), float64, m (NaN when not found)
+    expanded: np.ndarray  # shape=(S,), int64
+
+    def to_bytes(self) -> bytes:
+        counts = np.array([len(k) for k in self.key_nodes], np.int64)
+        flat = (np.concatenate(self.key_nodes) if counts.sum() else np.zeros((0, 2)))
+        buf = io.BytesIO()
+        np.savez(buf, found=self.found, counts=counts, flat=flat, length=self.length,
+                 expanded=self.expanded)
+        return buf.getvalue()
+
+    @classmethod
+    def from_file(cls, path) -> PlanSet:
+        with np.load(path, allow_pickle=False) as z:
+            counts, flat = z["counts"], z["flat"]
+            offs = np.concatenate([[0], np.cumsum(counts)])
+            nodes = [flat[offs[i]:offs[i + 1]] for i in range(len(counts))]
+            return cls(z["found"], nodes, z["length"], z["expanded"])
+
+
+def plan_key(cfg, safety_distance) -> float | None:
+    """The A* smoothing distance D (m) a point plans with, or None where D is not one number
+    for the whole sweep: the traditional planner (no smoothing) or ``"robot"`` mode (radius +
+    half a cell, per map)."""
+    mode = cfg.astar_safety_distance
+    if cfg.planner == "traditional" or mode == "robot":
+        return None
+    if mode == "safety_distance":
+        return float(safety_distance)
+    return float(mode)
+
+
+def _astar_configs(scenarios, cfg, D):
+    from jaxnav.astar import AStarConfig
+    if cfg.planner == "traditional":
+        return AStarConfig.traditional()
+    if D is not None:
+        return AStarConfig.improved(safety_distance=D)
+    from jaxnav.sim.api import improved_safety_distance
+    return [AStarConfig.improved(safety_distance=improved_safety_distance(s.grid,
+                                                                          s.robot_radius))
+            for s in scenarios]
+
+
+def _plan_all(scenarios, cfg, D) -> PlanSet:
+    from jaxnav import astar
+    grids = [s.grid for s in scenarios]
+    starts = [tuple(int(c) for c in s.grid.world_to_cell(s.start[:2])) for s in scenarios]
+    goals = [tuple(int(c) for c in s.grid.world_to_cell(s.goal)) for s in scenarios]
+    conf = _astar_configs(scenarios, cfg, D)
+    many = getattr(astar, "plan_many", None)
+    if isinstance(conf, list):  # one D per map: one query at a time
+        results = [astar.plan(g, a, b, c) for g, a, b, c in zip(grids, starts, goals, conf)]
+    elif many is not None:
+        results = list(many(grids, starts, goals, conf))
+    else:  # pragma: no cover - before plan_many landed
+        results = [astar.plan(g, a, b, conf) for g, a, b in zip(grids, starts, goals)]
+    found = np.array([bool(r.found) for r in results])
+    nodes = [np.asarray(r.key_nodes, np.float64).reshape(-1, 2) if r.found else
+             np.zeros((0, 2)) for r in results]
+    length = np.array([float(r.length) if r.found else np.nan for r in results])
+    expanded = np.array([int(r.expanded) for r in results], np.int64)
+    return PlanSet(found, nodes, length, expanded)
+
+
+def plans_for(prepared: Prepared, cfg, D) -> PlanSet:
+    """Global plans for D, from memory, the on-disk cache (``OUT/cache/``) or planned now."""
+    key = ("plans", D)
+    if key in prepared.cache:
+        return prepared.cache[key]
+    data: SimData = prepared.data
+    path = None
+    if prepared.cache_dir is not None:
+        tag = hashlib.sha256(repr((data.scenario_key, cfg.planner, cfg.astar_safety_distance,
+                                   D)).encode()).hexdigest()[:16]
+        path = Path(prepared.cache_dir) / f"plans-{tag}.npz"
+        if path.is_file():
+            try:
+                ps = PlanSet.from_file(path)
+                if len(ps.found) == prepared.n_scenarios:
+                    prepared.cache[key] = ps
+                    return ps
+            except (OSError, ValueError, KeyError):
+                pass  # unreadable: plan again
+    ps = _plan_all(data.scenarios, cfg, D)
+    if path is not None:
+        from jaxnav.sweep.store import atomic_write_bytes
+        atomic_write_bytes(path, ps.to_bytes())
+    prepared.cache[key] = ps
+    return ps
+
+
+# ------------------------------------------------------------------------------ simulation
+@dataclass
+class SimData:
+    """What the simulator evaluator keeps per sweep (inside :class:`Prepared`)."""
+
+    scenarios: list  # S jaxnav.sim.Scenario
+    configs: list  # S DWAConfig (robot overrides applied, common obstacle padding)
+    shapes: dict  # map / world shapes shared by every batch
+    max_steps: int  # control steps covering every time limit
+    scenario_key: str  # identifies the scenario set (cache file names)
+
+
+@functools.lru_cache(maxsize=16)
+def _episode_runner(config, max_steps: int, options):
+    """Jitted: E episodes, each with its own parameters (leaves (E,)) and scenario."""
+    import jax
+
+    from jaxnav.sim.episode import run_episode
+
+    def run(params, batch):
+        return jax.vmap(lambda p, ep: run_episode(p, config, ep, max_steps, options,
+                                                  keep_trajectory=False))(params, batch)
+    return jax.jit(run)
+
+
+def _shard(tree):
+    """Place a pytree whose leaves all lead with the episode axis over the local devices."""
+    import jax
+    devs = jax.local_devices()
+    if len(devs) == 1:
+        return tree
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    mesh = Mesh(np.array(devs), ("episodes",))
+    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("episodes")))
+
+
+def _pad_index(n: int, multiple: int) -> np.ndarray:
+    size = -(-n // multiple) * multiple
+    return np.concatenate([np.arange(n), np.full(size - n, n - 1)]).astype(np.int64)
+
+
+def _pad_key_nodes(m: int) -> int:
+    return int(-(-m // 8) * 8)
+
+
 class SimEvaluator:
-    """Episodes through ``jaxnav.sim`` (wired once the simulator lands)."""
+    """Episodes through ``jaxnav.sim``'s episode scan, every (point, scenario) pair its own
+    lane of one vmapped, jitted call per chunk, sharded over the local JAX devices.
+
+    - Scenarios: ``generate_scenarios(kind, count, seed, **options)`` for warehouse/uniform,
+      :func:`barn_scenarios` for BARN, ``load_scenario`` for files.
+    - Global paths: per (map, D), planned once with ``plan_many`` (parallel, CPU) and cached in
+      memory and in ``OUT/cache/plans-*.npz`` (so a resumed sweep does not plan again).
+      D is the point's ``safety_distance`` (``[planner] astar_safety_distance``; see
+      :data:`jaxnav.sweep.config.ASTAR_D_MODES`).
+    - An episode whose planner finds no path is not simulated: reason ``no_path``, travel time
+      and path length 0, clearance at the start, as ``jaxnav.sim.simulate`` reports it.
+    """
 
     name = "jaxnav.sim"
 
+    def __init__(self, early_exit: bool = True):
+        self.early_exit = early_exit
+
+    def __getstate__(self):
+        return {"early_exit": self.early_exit}
+
+    def __setstate__(self, state):
+        self.__init__(**state)
+
     def describe(self) -> dict:
-        return {"evaluator": self.name}
+        return {"evaluator": self.name, "early_exit": self.early_exit}
 
     def bytes_per_episode(self, cfg) -> int:
-        return 64 * 1024
+        """About 1 MiB: the padded map arrays of a 24 x 24 m warehouse at 0.25 m (~150 KB) plus
+        the DWA's candidate rollouts (231 candidates x 30 steps) live during one control step,
+        and the host-side copies. Measured peak RSS stays well under this (see bench)."""
+        return 1 << 20
 
-    def prepare(self, cfg) -> Prepared:  # pragma: no cover - replaced when jaxnav.sim lands
-        raise NotImplementedError("jaxnav.sim is not available yet")
+    def prepare(self, cfg) -> Prepared:
+        import dataclasses
 
-    def evaluate(self, prepared, cfg, params, scenario_id):  # pragma: no cover
-        raise NotImplementedError("jaxnav.sim is not available yet")
+        from jaxnav.sim.api import get_pipeline
+        from jaxnav.sim.episode import batch_shapes, robot_config, steps_for
+        from jaxnav.sweep.space import parameter_points
+        scenarios, seeds = load_scenarios(cfg)
+        base = get_pipeline(cfg.planner).dwa_config()
+        configs = [robot_config(base, s.robot) for s in scenarios]
+        k = max([base.max_obstacles] + [len(s.obstacles) for s in scenarios])
+        configs = [dataclasses.replace(c, max_obstacles=k) for c in configs]
+        shapes = batch_shapes(scenarios, [None] * len(scenarios), multiple=8)
+        max_steps = steps_for(scenarios, base.dt, multiple=50)
+        keys = [k for k in {plan_key(cfg, sd) for sd in parameter_points(cfg)["safety_distance"]}
+                if k is not None]
+        if keys:
+            d_min = min(keys)
+            half = max(s.grid.resolution for s in scenarios) / 2
+            if d_min <= half:
+                key = ("planner.astar_safety_distance"
+                       if not isinstance(cfg.astar_safety_distance, str)
+                       else "search.space.safety_distance" if "safety_distance" in cfg.swept
+                       else "params.safety_distance")
+                raise ConfigError(
+                    f"{d_min} m is the improved A*'s smoothing distance D here and must exceed "
+                    f"half a cell ({half} m, eq. 9); raise it or set [planner] "
+                    "astar_safety_distance = \"robot\"", file=cfg.source, field=key)
+        names = [s.name or f"scenario-{i:05d}" for i, s in enumerate(scenarios)]
+        key = hashlib.sha256(cfg.config_hash().encode()).hexdigest()[:16]
+        return Prepared(names=names, seeds=seeds,
+                        data=SimData(scenarios, configs, shapes, max_steps, key))
+
+    def preplan(self, prepared, cfg, points) -> None:
+        """Plan every distinct D of the sweep now (the Ray backend ships the plans)."""
+        keys = {plan_key(cfg, sd) for sd in points["safety_distance"]}
+        for D in sorted(keys, key=lambda x: (x is None, x)):
+            plans_for(prepared, cfg, D)
+
+    def evaluate(self, prepared, cfg, params, scenario_id) -> dict:
+        import jax
+        import jax.numpy as jnp
+
+        from jaxnav.dwa.types import DWAParams
+        from jaxnav.sim.episode import REASONS, SimOptions, batch_scenarios
+        from jaxnav.sim.scenario import static_clearance
+
+        data: SimData = prepared.data
+        scenario_id = np.asarray(scenario_id, np.int64)
+        n = len(scenario_id)
+        ds = [plan_key(cfg, x) for x in np.asarray(params["safety_distance"])]
+        plan_of = {D: plans_for(prepared, cfg, D) for D in set(ds)}
+        found = np.array([plan_of[ds[e]].found[scenario_id[e]] for e in range(n)])
+        out = _empty_metrics(n)
+        for e in range(n):
+            ps = plan_of[ds[e]]
+            i = scenario_id[e]
+            out["plan_length"][e] = ps.length[i]
+            out["plan_expanded"][e] = ps.expanded[i]
+            out["key_nodes"][e] = len(ps.key_nodes[i])
+            if not found[e]:
+                s = data.scenarios[i]
+                out["reason"][e] = "no_path"
+                out["no_path"][e] = True
+                st = static_clearance(s.grid, s.start[:2]) - data.configs[i].robot_radius
+                out["min_clearance"][e] = out["min_static_clearance"][e] = st
+                out["final_goal_distance"][e] = float(np.hypot(s.start[0] - s.goal[0],
+                                                               s.start[1] - s.goal[1]))
+        options = SimOptions(early_exit=self.early_exit)
+        groups: dict = {}
+        for e in np.flatnonzero(found):
+            groups.setdefault(data.configs[scenario_id[e]], []).append(e)
+        n_dev = len(jax.local_devices())
+        for config, idx in groups.items():
+            idx = np.asarray(idx)
+            scns = [data.scenarios[scenario_id[e]] for e in idx]
+            kns = [plan_of[ds[e]].key_nodes[scenario_id[e]] for e in idx]
+            from jaxnav.sim.episode import route_nodes
+            m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
+            shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
+            # pad to the whole call's size (a multiple of the device count): every full chunk
+            # shares one compilation whatever its no-path count
+            pad = _pad_index(len(idx), n_dev)
+            pad = np.concatenate([pad, np.full(_pad_index(n, n_dev).size - pad.size,
+                                               len(idx) - 1)]).astype(np.int64)
+            batch = batch_scenarios([scns[j] for j in pad], [kns[j] for j in pad], config,
+                                    shapes=shapes)
+            p = DWAParams(**{k: jnp.asarray(np.asarray(params[k])[idx][pad], jnp.float32)
+                             for k in DWAParams._fields})
+            run = _episode_runner(config, data.max_steps, options)
+            res = run(*_shard((p, batch)))
+            res = jax.tree.map(lambda x: np.asarray(x)[:len(idx)], res)
+            reason = np.asarray(res.reason)
+            out["success"][idx] = res.success
+            out["collision"][idx] = res.collision
+            out["timeout"][idx] = reason == REASONS.index("timeout")
+            out["reason"][idx] = np.asarray(REASONS, dtype=object)[reason]
+            for name in ("stuck", "truncated", "travel_time", "path_length", "min_clearance",
+                         "min_static_clearance", "steps", "recovering_steps", "max_stall_s",
+                         "final_goal_distance"):
+                out[name][idx] = getattr(res, name)
+            mo = np.asarray(res.min_obstacle_clearance, np.float64)
+            out["min_obstacle_clearance"][idx] = np.where(np.isfinite(mo), mo, np.nan)
+            out["turn_angle_deg"][idx] = np.degrees(np.asarray(res.cumulative_abs_dheading,
+                                                               np.float64))
+        return out
+
+
+def _empty_metrics(n: int) -> dict:
+    b = lambda: np.zeros(n, bool)  # noqa: E731
+    f = lambda: np.zeros(n, np.float64)  # noqa: E731
+    i = lambda: np.zeros(n, np.int64)  # noqa: E731
+    return {
+        "success": b(), "collision": b(), "timeout": b(), "stuck": b(), "no_path": b(),
+        "truncated": b(), "reason": np.full(n, "no_path", dtype=object),
+        "travel_time": f(), "path_length": f(), "min_clearance": f(),
+        "min_static_clearance": f(), "min_obstacle_clearance": np.full(n, np.nan),
+        "steps": i(), "recovering_steps": i(), "max_stall_s": f(), "turn_angle_deg": f(),
+        "final_goal_distance": f(), "plan_length": np.full(n, np.nan), "plan_expanded": i(),
+        "key_nodes": i(),
+    }

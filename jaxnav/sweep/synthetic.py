@@ -54,12 +54,19 @@ class SyntheticEvaluator:
         travel_time = np.where(success, 20.0 + 30.0 * u - 40.0 * g + 10.0 * sd, 120.0)
         reason = np.where(success, "goal", np.where(collision, "collision", "timeout"))
         steps = np.round(travel_time / 0.1).astype(np.int64)
-        return {
+        out = {
             "success": success, "collision": collision, "timeout": timeout,
             "stuck": timeout & (u > 0.8), "no_path": np.zeros_like(success),
+            "truncated": np.zeros_like(success),
             "reason": reason.astype(object),
             "travel_time": travel_time, "path_length": travel_time * 0.7,
             "min_clearance": 0.1 + 0.3 * d - 0.2 * u + sd * 0.1,
-            "steps": steps, "global_path_length": 20.0 + 10.0 * u,
+            "min_static_clearance": 0.2 + 0.3 * d - 0.2 * u,
+            "min_obstacle_clearance": 0.1 + 0.3 * d - 0.1 * u,
+            "steps": steps, "recovering_steps": (steps // 50).astype(np.int64),
+            "max_stall_s": 3.0 * u, "turn_angle_deg": 90.0 + 100.0 * u,
+            "final_goal_distance": np.where(success, 0.1, 5.0 * u),
+            "plan_length": 20.0 + 10.0 * u, "plan_expanded": (500 + 1000 * u).astype(np.int64),
             "key_nodes": np.full(len(u), 5, dtype=np.int64),
         }
+        return out

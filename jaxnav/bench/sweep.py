@@ -1,0 +1,138 @@
+"""``jaxnav bench sweep``: end-to-end sweep throughput and peak memory (DESIGN §7).
+
+Runs :func:`jaxnav.sweep.run_sweep` on standard 24 x 24 m warehouse scenarios (the generator's
+defaults: 0.25 m cells, 1-4 moving obstacles) with the paper's default parameters, into a
+temporary folder, and reports:
+
+- ``episodes_per_s``: episodes / (wall time - scenario generation), i.e. global A* planning
+  (``plan_many``), batching, JIT compilation, simulation and writing the store included;
+- ``episodes_per_s_total``: the same with scenario generation included;
+- ``peak_rss_mb``: the peak resident memory of this process (and of its finished children,
+  e.g. planning workers), from ``getrusage``.
+
+Quote these with the machine named (``machine`` in the result).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import sys
+import tempfile
+import time
+
+BENCH_EPISODES = 1000
+QUICK_EPISODES = 200
+
+
+class _Timed:
+    """Wraps an evaluator to time ``prepare`` (scenario generation)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.prepare_s = 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def prepare(self, cfg):
+        t0 = time.perf_counter()
+        try:
+            return self.inner.prepare(cfg)
+        finally:
+            self.prepare_s += time.perf_counter() - t0
+
+
+def _peak_rss_mb() -> float:
+    self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    scale = 1 / 1024 if sys.platform != "darwin" else 1 / 2**20  # Linux: KiB, macOS: bytes
+    return max(self_kb, child_kb) * scale
+
+
+def bench_config(count: int, seed: int = 7, chunk_episodes: int | None = None):
+    from jaxnav.sweep.config import parse_sweep_config
+    cfg = {
+        "name": "bench",
+        "scenarios": {"generator": "warehouse", "count": count, "seed": seed},
+        "planner": {"name": "improved"},
+        "search": {"method": "grid", "space": {"alpha": [0.05]}},
+        "objective": {"success": 1.0, "travel_time": -0.01, "collision": -1.0},
+    }
+    if chunk_episodes:
+        cfg["run"] = {"chunk_episodes": chunk_episodes}
+    return parse_sweep_config(cfg)
+
+
+def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
+                    chunk_episodes: int | None = None, out_dir=None) -> dict:
+    """Measure one sweep; returns ``{"episodes", "episodes_per_s", "peak_rss_mb", ...}``."""
+    import jax
+
+    from jaxnav.sweep import run_sweep
+    from jaxnav.sweep.evaluate import SimEvaluator
+
+    n = episodes or (QUICK_EPISODES if quick else BENCH_EPISODES)
+    cfg = bench_config(n, chunk_episodes=chunk_episodes)
+    ev = _Timed(SimEvaluator())
+    with tempfile.TemporaryDirectory(prefix="jaxnav-bench-sweep-") as tmp:
+        out = out_dir or os.path.join(tmp, "out")
+        t0 = time.perf_counter()
+        res = run_sweep(cfg, out, quiet=True, plots=False, evaluator=ev)
+        wall = time.perf_counter() - t0
+        df = res.results()
+        with open(os.path.join(out, "manifest.json")) as f:
+            chunk = json.load(f)["chunk_plan"]["chunk_episodes"]
+    run_s = wall - ev.prepare_s
+    return {
+        "episodes": int(res.episodes),
+        "episodes_per_s": res.episodes / run_s if run_s > 0 else float("nan"),
+        "episodes_per_s_total": res.episodes / wall,
+        "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "wall_s": round(wall, 2),
+        "generate_s": round(ev.prepare_s, 2),
+        "chunk_episodes": int(chunk),
+        "success_rate": float(df["success"].mean()),
+        "collision_rate": float(df["collision"].mean()),
+        "no_path_rate": float(df["no_path"].mean()),
+        "mean_steps": float(df["steps"].mean()),
+        "devices": [str(d) for d in jax.devices()],
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip()
+                   + f", {os.cpu_count()} CPUs",
+        "quick": bool(quick),
+    }
+
+
+def format_sweep_table(result: dict) -> str:
+    """A small human-readable table of :func:`run_sweep_bench`'s result."""
+    rows = [
+        ("episodes", f"{result['episodes']}"),
+        ("episodes/s (A* + sim)", f"{result['episodes_per_s']:.1f}"),
+        ("episodes/s (incl. generation)", f"{result['episodes_per_s_total']:.1f}"),
+        ("peak RSS", f"{result['peak_rss_mb']:.0f} MB"),
+        ("wall", f"{result['wall_s']:.1f} s (generation {result['generate_s']:.1f} s)"),
+        ("success / collision / no path",
+         f"{result['success_rate']:.3f} / {result['collision_rate']:.3f} / "
+         f"{result['no_path_rate']:.3f}"),
+        ("mean control steps", f"{result['mean_steps']:.0f}"),
+        ("devices", ", ".join(result["devices"])),
+        ("machine", result["machine"]),
+    ]
+    w = max(len(k) for k, _ in rows)
+    lines = ["sweep benchmark (warehouse 24 x 24 m, paper default parameters)"]
+    lines += [f"  {k:<{w}}  {v}" for k, v in rows]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--episodes", type=int, default=None)
+    ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    r = run_sweep_bench(a.quick, episodes=a.episodes, chunk_episodes=a.chunk)
+    print(json.dumps(r) if a.json else format_sweep_table(r))
