@@ -187,6 +187,17 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------- sweep
+def cmd_sweep(args) -> int:
+    from jaxnav.sweep import run_sweep
+    res = run_sweep(args.config, args.out, resume=args.resume, backend=args.backend,
+                    quiet=args.quiet)
+    b = res.best
+    print(f"jaxnav sweep: {res.episodes} episodes in {res.out_dir}; best point {b['point_id']} "
+          f"objective {b['objective']:.4g} -> {res.out_dir}/best.json", file=sys.stderr)
+    return 0
+
+
 # ---------------------------------------------------------------------------------- demo
 def cmd_demo(args) -> int:
     from jaxnav.demo import run_demo
@@ -252,6 +263,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write jaxnav-scenario/1 JSON files with moving obstacles")
     s.set_defaults(func=cmd_generate)
 
+    s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",
+                       description="Run a parameter sweep defined in a TOML file (see sweeps/). "
+                       "Results: chunks/*.parquet, summary.csv, best.json, manifest.json, plots/.")
+    s.add_argument("config", type=Path, help="sweep TOML, e.g. sweeps/smoke.toml")
+    s.add_argument("--out", type=Path, default=None,
+                   help="results folder (default out/sweeps/<config stem>)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out, keeping finished chunks")
+    s.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local JAX devices, or Ray tasks (RAY_ADDRESS picks the cluster)")
+    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    s.set_defaults(func=cmd_sweep)
+
     s = sub.add_parser("bench", help="measure speed (the one place that measures)")
     s.add_argument("what", choices=["astar", "dwa", "sweep"])
     s.add_argument("--quick", action="store_true", help="fewer repetitions")
@@ -273,7 +297,7 @@ def main(argv=None) -> int:
         print(f"jaxnav: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("jaxnav: interrupted", file=sys.stderr)
+        print("jaxnav: interrupted (a sweep continues with --resume)", file=sys.stderr)
         return 130
     except Exception as e:  # internal error: short message unless debugging
         if os.environ.get("JAXNAV_DEBUG"):
