@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("plan", help="plan one global path on a map",
                        description="Plan a global path with A* (cells are X,Y = column,row, "
-                       "0-based). An unreachable goal is reported as "no path" (found: false), not an error.")
+                       "0-based). An unreachable goal is reported as no path (found: false), not an error.")
     s.add_argument("map", type=Path, help="map file: .map (MovingAI), .yaml (ROS) or .npy")
     s.add_argument("--start", required=True, help="start cell X,Y")
     s.add_argument("--goal", required=True, help="goal cell X,Y")
