@@ -140,7 +140,7 @@ def test_grid_is_the_cartesian_product_in_toml_order():
 def test_random_is_seeded_in_range_and_prefix_stable():
     space = {"alpha": {"lo": 0.01, "hi": 0.2, "log": True}, "delta": {"lo": 0.1, "hi": 0.4},
              "gamma": [0.05, 0.1, 0.2]}
-    mk = lambda n, seed: parameter_points(parse_sweep_config(base(**{  # noqa: E731
+    mk = lambda n, seed: parameter_points(parse_sweep_config(base(**{
         "search.method": "random", "search.samples": n, "search.seed": seed,
         "search.space": space})))
     a, b, c = mk(200, 7), mk(200, 7), mk(50, 7)

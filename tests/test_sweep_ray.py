@@ -6,8 +6,8 @@ pytest.importorskip("pyarrow")
 pd = pytest.importorskip("pandas")
 ray = pytest.importorskip("ray")
 
-from jaxnav.sweep import load_results, run_sweep  # noqa: E402
-from jaxnav.sweep.synthetic import SyntheticEvaluator  # noqa: E402
+from jaxnav.sweep import load_results, run_sweep
+from jaxnav.sweep.synthetic import SyntheticEvaluator
 
 CFG = {
     "scenarios": {"generator": "warehouse", "count": 25, "seed": 2},

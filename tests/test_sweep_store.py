@@ -16,13 +16,16 @@ import pytest
 pytest.importorskip("pyarrow")
 pd = pytest.importorskip("pandas")
 
-from jaxnav.errors import ConfigError  # noqa: E402
-from jaxnav.params import load_params_file  # noqa: E402
-from jaxnav.sweep import load_results, run_sweep  # noqa: E402
-from jaxnav.sweep import store  # noqa: E402
-from jaxnav.sweep.config import PARAM_NAMES  # noqa: E402
-from jaxnav.sweep.summary import Z95, pareto_front  # noqa: E402
-from jaxnav.sweep.synthetic import SyntheticEvaluator  # noqa: E402
+from jaxnav.errors import ConfigError
+from jaxnav.params import load_params_file
+from jaxnav.sweep import (
+    load_results,
+    run_sweep,
+    store,
+)
+from jaxnav.sweep.config import PARAM_NAMES
+from jaxnav.sweep.summary import Z95, pareto_front
+from jaxnav.sweep.synthetic import SyntheticEvaluator
 
 TOML = """
 [scenarios]
@@ -63,7 +66,7 @@ def reference(tmp_path_factory):
 
 
 def test_store_layout_and_rows(reference):
-    cfg, res, df = reference
+    _cfg, res, df = reference
     out = res.out_dir
     assert len(df) == 9 * 30 == res.episodes
     assert sorted(store.finished_chunks(out)) == list(range(14))  # ceil(270 / 20)
@@ -148,7 +151,7 @@ def test_same_config_same_rows_and_chunks_independent(tmp_path, reference):
 
 
 def test_resume_of_complete_sweep_runs_nothing(tmp_path, reference):
-    cfg, _, ref = reference
+    cfg, _, _ref = reference
     out = tmp_path / "done"
     run_sweep(cfg, out, quiet=True, evaluator=SyntheticEvaluator(), plots=False)
     chunks_before = {k: v for k, v in snapshot(out).items() if k.startswith("chunks/")}
@@ -256,11 +259,11 @@ def test_module_cli_exit_codes(tmp_path):
     bad = write_cfg(tmp_path, TOML.replace("alpha =", "alpah ="), "bad.toml")
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(bad), "--out",
-                        str(tmp_path / "o")], capture_output=True, text=True, env=env)
+                        str(tmp_path / "o")], check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "search.space.alpah" in lines[0] and "bad.toml" in lines[0]
     assert not (tmp_path / "o").exists()
     r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(bad), "--backend", "mpi"],
-                       capture_output=True, text=True, env=env)
+                       check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

@@ -114,8 +114,8 @@ def format_sweep_table(result: dict) -> str:
         ("peak RSS", f"{result['peak_rss_mb']:.0f} MB"),
         ("wall", f"{result['wall_s']:.1f} s (generation {result['generate_s']:.1f} s)"),
         ("success / collision / no path",
-         f"{result['success_rate']:.3f} / {result['collision_rate']:.3f} / "
-         f"{result['no_path_rate']:.3f}"),
+         (f"{result['success_rate']:.3f} / {result['collision_rate']:.3f} / "
+         f"{result['no_path_rate']:.3f}")),
         ("mean control steps", f"{result['mean_steps']:.0f}"),
         ("devices", ", ".join(result["devices"])),
         ("machine", result["machine"]),

@@ -7,8 +7,15 @@
 The simulator is reached only through :mod:`jaxnav.sweep.evaluate`.
 """
 
-from jaxnav.sweep.config import (EPISODE_METRICS, PARAM_NAMES, Dimension, ScenarioSpec,
-                                 SweepConfig, load_sweep_config, parse_sweep_config)
+from jaxnav.sweep.config import (
+                                 EPISODE_METRICS,
+                                 PARAM_NAMES,
+                                 Dimension,
+                                 ScenarioSpec,
+                                 SweepConfig,
+                                 load_sweep_config,
+                                 parse_sweep_config,
+)
 from jaxnav.sweep.runner import SweepResult, run_sweep
 from jaxnav.sweep.space import ChunkPlan, parameter_points
 from jaxnav.sweep.store import load_results

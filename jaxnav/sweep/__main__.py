@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("jaxnav sweep: interrupted (resume with --resume)", file=sys.stderr)
         return 130
-    except Exception as e:  # noqa: BLE001 - one line unless debugging
+    except Exception as e:
         if os.environ.get("JAXNAV_DEBUG"):
             raise
         print(f"jaxnav sweep: internal error: {type(e).__name__}: {e} "

@@ -20,7 +20,6 @@ import functools
 import hashlib
 import io
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,23 +62,38 @@ BARN_TIME_BASE_S = 15.0
 BARN_TIME_FACTOR = 4.0
 
 
-def barn_scenarios(count: int, data_dir=None, v_max: float = 1.0):
-    """Scenarios on BARN worlds ``0 .. count-1``: start and goal are the first and last cells of
-    the world's reference path, the start heading points along the path's first step, no moving
-    obstacles (BARN's worlds are static), time limit from the reference length (see above)."""
+#: m beyond the robot radius that a BARN start keeps from walls (the sim rejects overlap).
+BARN_START_MARGIN = 0.02
+
+
+def barn_scenarios(count: int, data_dir=None, v_max: float = 1.0, robot_radius: float = 0.3):
+    """Scenarios on BARN worlds ``0 .. count-1`` from their reference paths (static worlds, no
+    moving obstacles).
+
+    The reference path starts in column 0 at the map's edge, where the robot disc would overlap
+    the outside (a wall here), so the start is the first reference-path cell whose clearance
+    exceeds ``robot_radius + BARN_START_MARGIN`` (the cell of most clearance if none does), with
+    the heading towards the reference point 3 cells further on. The goal is the path's last
+    cell (column 29). Time limit: ``BARN_TIME_BASE_S + BARN_TIME_FACTOR * L / v_max`` with L
+    the BARN reference length (``path_length_m_runpy``), like the BARN score's cap at 8 x the
+    optimal time.
+    """
     from jaxnav.maps import barn, barn_start_goal
-    from jaxnav.sim.scenario import Scenario
+    from jaxnav.sim.scenario import Scenario, static_clearance
     out = []
     for i in range(count):
         grid = barn(i, data_dir)
-        (sx, sy), (gx, gy) = barn_start_goal(i, data_dir)
+        _, (gx, gy) = barn_start_goal(i, data_dir)
         ref = np.asarray(grid.meta["reference_path"], dtype=np.int64).reshape(-1, 2)
-        nxt = ref[min(len(ref) - 1, 3)] if len(ref) > 1 else np.array([gx, gy])
-        start = grid.cell_to_world((sx, sy))
-        d = grid.cell_to_world(nxt) - start
+        pts = grid.cell_to_world(ref)
+        clear = np.array([static_clearance(grid, p) for p in pts])
+        ok = np.flatnonzero(clear > robot_radius + BARN_START_MARGIN)
+        j = int(ok[0]) if len(ok) else int(np.argmax(clear))
+        start = pts[j]
+        d = pts[min(len(pts) - 1, j + 3)] - start
         theta = float(math.atan2(d[1], d[0])) if np.any(d) else 0.0
         length = float(grid.meta.get("path_length_m_runpy") or
-                       np.hypot(*np.diff(grid.cell_to_world(ref), axis=0).T).sum())
+                       np.hypot(*np.diff(pts, axis=0).T).sum())
         limit = float(math.ceil(BARN_TIME_BASE_S + BARN_TIME_FACTOR * length / v_max))
         goal = grid.cell_to_world((gx, gy))
         out.append(Scenario(grid=grid, start=(float(start[0]), float(start[1]), theta),
@@ -233,6 +247,40 @@ def _episode_runner(config, max_steps: int, options):
     return jax.jit(run)
 
 
+@functools.lru_cache(maxsize=16)
+def _lane_fns(config, max_steps: int, options):
+    """Jitted pieces of lane recycling: ``init`` (carries at t = 0), ``advance`` (one block of
+    ``options.block_steps`` control steps), ``finish`` (outputs), ``reset`` (new carries where a
+    mask is set). Every leaf leads with the lane axis L."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxnav.sim import episode as ep_mod
+    finish_one = getattr(ep_mod, "finish_episode", None) or ep_mod._finish
+
+    def init(params, batch):
+        return jax.vmap(lambda p, e: ep_mod.init_carry(p, config, e))(params, batch)
+
+    def advance(params, batch, carry):
+        def one(p, e, c):
+            def body(c, _):
+                c, _ = ep_mod.sim_step(p, config, e, c, max_steps, options)
+                return c, None
+            return jax.lax.scan(body, c, None, length=options.block_steps)[0]
+        return jax.vmap(one)(params, batch, carry)
+
+    def finish(params, batch, carry):
+        return jax.vmap(lambda p, e, c: finish_one(p, config, e, c, options, None, None))(
+            params, batch, carry)
+
+    def reset(params, batch, carry, mask):
+        fresh = init(params, batch)
+        return jax.tree.map(lambda a, b: jnp.where(
+            mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), fresh, carry)
+
+    return jax.jit(init), jax.jit(advance), jax.jit(finish), jax.jit(reset)
+
+
 def _shard(tree):
     """Place a pytree whose leaves all lead with the episode axis over the local devices."""
     import jax
@@ -269,17 +317,18 @@ class SimEvaluator:
 
     name = "jaxnav.sim"
 
-    def __init__(self, early_exit: bool = True):
+    def __init__(self, early_exit: bool = True, lanes: int | None = 64):
         self.early_exit = early_exit
+        self.lanes = lanes  # None/0: one vmapped call per group instead of lane recycling
 
     def __getstate__(self):
-        return {"early_exit": self.early_exit}
+        return {"early_exit": self.early_exit, "lanes": self.lanes}
 
     def __setstate__(self, state):
         self.__init__(**state)
 
     def describe(self) -> dict:
-        return {"evaluator": self.name, "early_exit": self.early_exit}
+        return {"evaluator": self.name, "early_exit": self.early_exit, "lanes": self.lanes}
 
     def bytes_per_episode(self, cfg) -> int:
         """About 1 MiB: the padded map arrays of a 24 x 24 m warehouse at 0.25 m (~150 KB) plus
@@ -327,10 +376,9 @@ class SimEvaluator:
 
     def evaluate(self, prepared, cfg, params, scenario_id) -> dict:
         import jax
-        import jax.numpy as jnp
 
         from jaxnav.dwa.types import DWAParams
-        from jaxnav.sim.episode import REASONS, SimOptions, batch_scenarios
+        from jaxnav.sim.episode import REASONS, SimOptions, route_nodes
         from jaxnav.sim.scenario import static_clearance
 
         data: SimData = prepared.data
@@ -363,21 +411,15 @@ class SimEvaluator:
             idx = np.asarray(idx)
             scns = [data.scenarios[scenario_id[e]] for e in idx]
             kns = [plan_of[ds[e]].key_nodes[scenario_id[e]] for e in idx]
-            from jaxnav.sim.episode import route_nodes
             m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
             shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
-            # pad to the whole call's size (a multiple of the device count): every full chunk
-            # shares one compilation whatever its no-path count
-            pad = _pad_index(len(idx), n_dev)
-            pad = np.concatenate([pad, np.full(_pad_index(n, n_dev).size - pad.size,
-                                               len(idx) - 1)]).astype(np.int64)
-            batch = batch_scenarios([scns[j] for j in pad], [kns[j] for j in pad], config,
-                                    shapes=shapes)
-            p = DWAParams(**{k: jnp.asarray(np.asarray(params[k])[idx][pad], jnp.float32)
-                             for k in DWAParams._fields})
-            run = _episode_runner(config, data.max_steps, options)
-            res = run(*_shard((p, batch)))
-            res = jax.tree.map(lambda x: np.asarray(x)[:len(idx)], res)
+            p_all = {k: np.asarray(params[k], np.float64)[idx] for k in DWAParams._fields}
+            if self.lanes:
+                res = self._run_recycled(config, data.max_steps, options, scns, kns, shapes,
+                                         p_all, n, n_dev)
+            else:
+                res = self._run_fixed(config, data.max_steps, options, scns, kns, shapes,
+                                      p_all, n, n_dev)
             reason = np.asarray(res.reason)
             out["success"][idx] = res.success
             out["collision"][idx] = res.collision
@@ -393,11 +435,84 @@ class SimEvaluator:
                                                                np.float64))
         return out
 
+    def _run_fixed(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
+        """All episodes of the group in one vmapped call (lanes run until the longest ends)."""
+        import jax
+
+        from jaxnav.sim.episode import batch_scenarios
+        g = len(scns)
+        # pad to the whole call's size (a multiple of the device count): every full chunk
+        # shares one compilation whatever its no-path count
+        pad = np.concatenate([np.arange(g), np.full(_pad_index(n, n_dev).size - g, g - 1)])
+        batch = batch_scenarios([scns[j] for j in pad], [kns[j] for j in pad], config,
+                                shapes=shapes)
+        run = _episode_runner(config, max_steps, options)
+        res = run(*_shard((_params_tree(p_all, pad), batch)))
+        return jax.tree.map(lambda x: np.asarray(x)[:g], res)
+
+    def _run_recycled(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
+        """Lane recycling: L lanes step in blocks of ``options.block_steps``; after each block
+        the lanes whose episode ended take the next episode of the group. Each lane's episode
+        is computed as if alone (vmap), so the outputs equal :meth:`_run_fixed`'s, at the cost
+        of about the mean episode length instead of the longest per batch."""
+        import jax
+
+        from jaxnav.sim.episode import batch_scenarios
+        g = len(scns)
+        # the lane count depends on the call's size only (one compilation per chunk size)
+        lanes = int(-(-min(self.lanes, n) // n_dev) * n_dev)
+        host = batch_scenarios(scns, kns, config, shapes=shapes)  # numpy leaves, (g, ...)
+        init, advance, finish, reset = _lane_fns(config, max_steps, options)
+        lane_ep = np.full(lanes, -1, np.int64)
+        first = np.arange(min(lanes, g))
+        lane_ep[:len(first)] = first
+        take = np.where(lane_ep >= 0, lane_ep, 0)
+        lane_batch = jax.tree.map(lambda x: np.array(x[take]), host)
+        lane_p = {k: v[take].copy() for k, v in p_all.items()}
+        nxt = len(first)
+        results = [None] * g
+        carry = init(*_shard((_params_tree(lane_p), lane_batch)))
+        while True:
+            dev = _shard((_params_tree(lane_p), lane_batch))
+            carry = advance(*dev, carry)
+            done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
+            ended = done & (lane_ep >= 0)
+            if ended.any():
+                outs = jax.tree.map(np.asarray, finish(*dev, carry))
+                for lane in np.flatnonzero(ended):
+                    results[lane_ep[lane]] = jax.tree.map(lambda x, j=lane: x[j], outs)
+                lane_ep[ended] = -1
+            free = np.flatnonzero(lane_ep < 0)
+            if nxt < g and len(free):
+                new = free[:g - nxt]
+                eps = np.arange(nxt, nxt + len(new))
+                nxt += len(new)
+                lane_ep[new] = eps
+                for leaf, src in zip(jax.tree.leaves(lane_batch), jax.tree.leaves(host)):
+                    leaf[new] = src[eps]
+                for k, v in lane_p.items():
+                    v[new] = p_all[k][eps]
+                mask = np.zeros(lanes, bool)
+                mask[new] = True
+                dev = _shard((_params_tree(lane_p), lane_batch))
+                carry = reset(*dev, carry, *_shard((mask,)))
+            if nxt >= g and (lane_ep < 0).all():
+                break
+        return jax.tree.map(lambda *xs: np.stack(xs), *results)
+
+
+def _params_tree(p: dict, idx=None):
+    import jax.numpy as jnp
+
+    from jaxnav.dwa.types import DWAParams
+    return DWAParams(**{k: jnp.asarray(p[k] if idx is None else p[k][idx], jnp.float32)
+                        for k in DWAParams._fields})
+
 
 def _empty_metrics(n: int) -> dict:
-    b = lambda: np.zeros(n, bool)  # noqa: E731
-    f = lambda: np.zeros(n, np.float64)  # noqa: E731
-    i = lambda: np.zeros(n, np.int64)  # noqa: E731
+    b = lambda: np.zeros(n, bool)
+    f = lambda: np.zeros(n, np.float64)
+    i = lambda: np.zeros(n, np.int64)
     return {
         "success": b(), "collision": b(), "timeout": b(), "stuck": b(), "no_path": b(),
         "truncated": b(), "reason": np.full(n, "no_path", dtype=object),

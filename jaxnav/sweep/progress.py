@@ -7,14 +7,15 @@ The rate counts only the episodes run by this process, so a resumed sweep's ETA 
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
 
 def _fmt_eta(s: float) -> str:
-    if s != s or s == float("inf"):
+    if not math.isfinite(s):
         return "?"
-    s = int(round(s))
+    s = round(s)
     h, rem = divmod(s, 3600)
     m, sec = divmod(rem, 60)
     return f"{h}h{m:02d}m{sec:02d}s" if h else (f"{m}m{sec:02d}s" if m else f"{sec}s")
@@ -38,6 +39,10 @@ class Progress:
             self.tty = False
         if not quiet and done:
             self._emit(f"{self.label}: resuming, {done}/{total} episodes already done", final=True)
+
+    def restart(self) -> None:
+        """Start the clock of the rate and ETA now."""
+        self.t0 = time.perf_counter()
 
     def message(self, text: str) -> None:
         if not self.quiet:

@@ -63,7 +63,7 @@ class SweepResult:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 def _coerce_config(config_or_path) -> SweepConfig:
@@ -172,6 +172,23 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
                               "can resume; choose another --out", file=out)
         plan = make_chunk_plan(cfg, n_points, evaluator.bytes_per_episode(cfg))
 
+    done = {k for k in store.finished_chunks(out) if k < plan.n_chunks}
+    pending = [k for k in range(plan.n_chunks) if k not in done]
+    done_eps = sum(len(plan.chunk(k)[0]) for k in done)
+    progress = Progress(plan.total, done_eps, quiet=quiet)
+    prepared = None
+    if pending:
+        # Scenarios are generated or loaded before anything is written: a problem found here
+        # (a bad generator option, a scenario file, D too small for a map) leaves no trace.
+        progress.message(f"{n_points} points x {plan.n_scenarios} scenarios = {plan.total} "
+                         f"episodes in {plan.n_chunks} chunks of {plan.chunk_episodes} "
+                         f"({len(pending)} to run, backend {backend}); preparing scenarios")
+        prepared = evaluator.prepare(cfg)
+        if prepared.n_scenarios != plan.n_scenarios:
+            raise RuntimeError(f"evaluator prepared {prepared.n_scenarios} scenarios, the plan "
+                               f"has {plan.n_scenarios}")
+        prepared.cache_dir = os.fspath(out / "cache")
+
     out.mkdir(parents=True, exist_ok=True)
     store.remove_stale_temporaries(out)
     manifest = dict(old) if old is not None else {
@@ -191,19 +208,8 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
         manifest["resumed_at"] = [*old.get("resumed_at", []), _now()]
     store.atomic_write_json(manifest_path, manifest)
 
-    done = {k for k in store.finished_chunks(out) if k < plan.n_chunks}
-    pending = [k for k in range(plan.n_chunks) if k not in done]
-    done_eps = sum(len(plan.chunk(k)[0]) for k in done)
-    progress = Progress(plan.total, done_eps, quiet=quiet)
     if pending:
-        progress.message(f"{n_points} points x {plan.n_scenarios} scenarios = {plan.total} "
-                         f"episodes in {plan.n_chunks} chunks of {plan.chunk_episodes} "
-                         f"({len(pending)} to run, backend {backend}); preparing scenarios")
-        prepared = evaluator.prepare(cfg)
-        if prepared.n_scenarios != plan.n_scenarios:
-            raise RuntimeError(f"evaluator prepared {prepared.n_scenarios} scenarios, the plan "
-                               f"has {plan.n_scenarios}")
-        prepared.cache_dir = os.fspath(out / "cache")
+        progress.restart()  # the rate counts simulation, not scenario generation
         if backend == "local":
             _run_local(evaluator, prepared, cfg, points, plan, pending, out, progress)
         else:
@@ -223,7 +229,7 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
         from jaxnav.sweep.plots import make_plots
         written = make_plots(df, summary, cfg, out / store.PLOTS)
     manifest.update(status="complete", ended_at=_now(), columns=list(df.columns),
-                    episodes=int(len(df)), best_point_id=best["point_id"])
+                    episodes=len(df), best_point_id=best["point_id"])
     store.atomic_write_json(manifest_path, manifest)
     return SweepResult(out_dir=out, config=cfg, summary=summary, best=best, episodes=len(df),
                        episodes_run=plan.total - done_eps, chunks_run=len(pending),
