@@ -93,6 +93,9 @@ class DWAConfig:
     robot_radius: float = 0.3  # m
     sensor_range: float = 5.0  # m: dynamic obstacles farther than this are not seen
     max_obstacles: int = 4  # padded obstacle slots
+    # Local blocked-cell fraction at which density scaling leaves alpha unchanged (improved DWA:
+    # alpha_eff = alpha * exp(density_factor * (density_reference - rho))); in [0, 1].
+    density_reference: float = 0.2
     # Variant switches (traditional DWA = all False).
     heading_to_key_node: bool = True  # heading term aims at the next key node, not the goal
     density_scaled_alpha: bool = True  # alpha scaled by the local obstacle density
@@ -113,6 +116,9 @@ class DWAConfig:
                      "sensor_range"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
+        if not 0.0 <= self.density_reference <= 1.0:
+            raise ConfigError(f"must lie in [0, 1], got {self.density_reference}",
+                              field="density_reference")
         if self.v_min > self.v_max:
             raise ConfigError(f"v_min {self.v_min} exceeds v_max {self.v_max}", field="v_min")
 

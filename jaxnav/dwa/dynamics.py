@@ -1,0 +1,114 @@
+"""Unicycle motion under a constant control, integrated exactly (closed-form arcs).
+
+A robot at pose ``(x, y, theta)`` driving at constant ``(v, omega)`` for a time ``t`` turns by
+``phi = omega * t`` and moves along the chord of its arc:
+
+    x(t) = x + v * t * sinc(phi / 2) * cos(theta + phi / 2)
+    y(t) = y + v * t * sinc(phi / 2) * sin(theta + phi / 2)
+    theta(t) = theta + phi
+
+with ``sinc(u) = sin(u) / u``. This is algebraically the textbook ``x + v/omega * (sin(theta +
+phi) - sin(theta))`` but has no division by ``omega``: ``sinc`` is evaluated by its Taylor series
+near ``u = 0`` and guarded with the "double where" so that values *and* gradients are finite for
+``omega = 0`` and for tiny ``omega`` (the gradient-tuning code differentiates through it).
+
+Headings follow DESIGN §2 (radians from +x towards +y, y down the map rows) and are wrapped to
+``(-pi, pi]``. Everything is float32 and written for one robot; ``vmap`` at the call site.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+#: Below this |u| (rad) sinc uses its series 1 - u^2/6 + u^4/120: float32 sin(u)/u loses no
+#: accuracy above it, and the series' truncation error (u^6/5040) is far below float32 eps below it.
+_SINC_SERIES_BELOW = 1e-2
+
+
+def wrap_angle(a: jax.Array) -> jax.Array:
+    """Angles (any shape, rad) wrapped to ``(-pi, pi]``.
+
+    Subtracts the nearest multiple of 2 pi (a round, not XLA's slow float remainder), then moves
+    the two float-rounding edge cases back inside the half-open interval. Gradient 1 everywhere.
+    """
+    two_pi = 2.0 * math.pi
+    r = a - two_pi * jnp.round(a * (1.0 / two_pi))
+    r = jnp.where(r <= -math.pi, r + two_pi, r)
+    return jnp.where(r > math.pi, r - two_pi, r)
+
+
+def sinc_with_sin(u: jax.Array, sin_u: jax.Array) -> jax.Array:
+    """``sin(u) / u`` given ``sin(u)`` (already computed), finite with finite gradients at 0."""
+    small = jnp.abs(u) < _SINC_SERIES_BELOW
+    u_safe = jnp.where(small, 1.0, u)  # the unused branch never sees u = 0 (double-where)
+    u2 = u * u
+    series = 1.0 - u2 * (1.0 / 6.0) + (u2 * u2) * (1.0 / 120.0)
+    return jnp.where(small, series, sin_u / u_safe)
+
+
+def sinc(u: jax.Array) -> jax.Array:
+    """``sin(u) / u`` (unnormalised sinc), finite with finite gradients everywhere."""
+    small = jnp.abs(u) < _SINC_SERIES_BELOW
+    u_safe = jnp.where(small, 1.0, u)
+    return sinc_with_sin(u, jnp.where(small, 0.0, jnp.sin(u_safe)))
+
+
+def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Displacement per unit linear speed, as separate x and y arrays.
+
+    ``t * sinc(omega t / 2) * (cos, sin)(theta + omega t / 2)`` for ``theta`` shape=() rad,
+    ``omega`` any shape ``S`` rad/s and ``times`` shape=(T,) s; each output has shape ``S + (T,)``,
+    m per (m/s): the position after time ``t`` at speed ``v`` is ``xy + v * chord``. Factoring ``v``
+    out lets the DWA evaluate the trigonometry once per ``(omega, t)`` and reuse it for every
+    sampled ``v``; keeping x and y apart keeps the per-point loads contiguous.
+    """
+    omega = jnp.asarray(omega, jnp.float32)
+    times = jnp.asarray(times, jnp.float32).reshape((1,) * omega.ndim + (-1,))
+    half = 0.5 * omega[..., None] * times  # shape=S+(T,), rad
+    s, c = jnp.sin(half), jnp.cos(half)
+    k = times * sinc_with_sin(half, s)  # shape=S+(T,), s
+    ct, st = jnp.cos(theta), jnp.sin(theta)
+    # cos/sin(theta + half) by the addition formulas: two transcendentals per (omega, t), not four.
+    return k * (ct * c - st * s), k * (st * c + ct * s)
+
+
+def chord_factors(theta: jax.Array, omega: jax.Array, times: jax.Array) -> jax.Array:
+    """:func:`chord_xy` stacked: shape ``S + (T, 2)``."""
+    return jnp.stack(chord_xy(theta, omega, times), axis=-1)
+
+
+def rollout(pose: jax.Array, v: jax.Array, omega: jax.Array, dt: float | jax.Array,
+            steps: int) -> jax.Array:
+    """Poses reached under constant ``(v, omega)`` at ``t = dt, 2 dt, ..., steps * dt``.
+
+    Args:
+        pose: shape=(3,), float32: x m, y m, theta rad.
+        v: shape=(), m/s (negative drives backwards).
+        omega: shape=(), rad/s.
+        dt: s, sample spacing.
+        steps: static number of samples.
+
+    Returns:
+        shape=(steps, 3), float32: x m, y m, theta rad wrapped to ``(-pi, pi]``. Exact (no
+        integration error), computed in closed form per sample: no scan.
+    """
+    pose = jnp.asarray(pose, jnp.float32)
+    v = jnp.asarray(v, jnp.float32)
+    omega = jnp.asarray(omega, jnp.float32)
+    times = jnp.asarray(dt, jnp.float32) * jnp.arange(1, steps + 1, dtype=jnp.float32)
+    xy = pose[None, :2] + v * chord_factors(pose[2], omega, times)  # shape=(steps, 2)
+    theta = wrap_angle(pose[2] + omega * times)  # shape=(steps,)
+    return jnp.concatenate([xy, theta[:, None]], axis=-1)
+
+
+def integrate(pose: jax.Array, v: jax.Array, omega: jax.Array,
+              dt: float | jax.Array) -> jax.Array:
+    """The pose after one control period ``dt`` at constant ``(v, omega)``, shape=(3,), float32.
+
+    The simulator moves the robot with this, so the executed trajectory is the exact unicycle
+    integration of the chosen controls (the same arcs the DWA scored).
+    """
+    return rollout(pose, v, omega, dt, 1)[0]

@@ -1,0 +1,487 @@
+"""The JAX DWA step against a plain NumPy DWA written here, independently of jaxnav.dwa.
+
+The reference uses float64, the textbook ``v/omega`` arc formula, a brute-force distance field and
+brute-force density counts; only the conventions (documented in jaxnav.dwa.scoring/step) are
+shared. Randomised cases are seeded loops, so a failure reproduces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.dwa import (
+    DWAConfig,
+    DWAParams,
+    Obstacles,
+    RobotState,
+    dwa_step,
+    dynamic_window,
+    score_candidates,
+    static_world_from_grid,
+    window_bounds,
+)
+from jaxnav.grid import Grid
+
+jax.config.update("jax_numpy_rank_promotion", "raise")
+
+STEP = jax.jit(dwa_step, static_argnames="config")
+SCORE = jax.jit(score_candidates, static_argnames="config")
+
+CONFIGS = {
+    "improved": DWAConfig.improved(),
+    "traditional": DWAConfig.traditional(),
+    # Reversing allowed, smaller window: exercises back-off and negative speeds.
+    "reverse": DWAConfig.improved(v_min=-0.3, n_v=5, n_omega=7, horizon=12, max_obstacles=3),
+}
+
+
+# ============================================================================ NumPy reference
+def ref_distance_field(occ: np.ndarray, res: float) -> np.ndarray:
+    """Brute force: metres from each cell centre to the nearest blocked square, outside blocked."""
+    h, w = occ.shape
+    ring = np.ones((h + 2, w + 2), dtype=bool)
+    ring[1:-1, 1:-1] = occ
+    by, bx = np.nonzero(ring)  # blocked squares in ring coordinates (cell (x, y) -> x + 1, y + 1)
+    ys, xs = np.mgrid[0:h, 0:w]
+    cx, cy = xs + 1.5, ys + 1.5  # centres in ring coordinates (cells)
+    dx = np.maximum(np.abs(cx[..., None] - (bx + 0.5)) - 0.5, 0.0)
+    dy = np.maximum(np.abs(cy[..., None] - (by + 0.5)) - 0.5, 0.0)
+    return np.sqrt(dx * dx + dy * dy).min(axis=-1) * res
+
+
+def ref_rollout(pose, v, w, t):
+    """Textbook unicycle arcs (float64); straight lines (chord form) for |w| < 1e-6."""
+    x0, y0, th0 = (float(a) for a in pose)
+    th = th0 + w * t
+    if abs(w) < 1e-6:
+        x = x0 + v * t * np.cos(th0 + 0.5 * w * t)
+        y = y0 + v * t * np.sin(th0 + 0.5 * w * t)
+    else:
+        x = x0 + v / w * (np.sin(th) - np.sin(th0))
+        y = y0 - v / w * (np.cos(th) - np.cos(th0))
+    return x, y, th
+
+
+def ref_clearance(x, y, t, df, res, cfg, obs):
+    h, w = df.shape
+    fx, fy = np.floor(x / res), np.floor(y / res)
+    inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+    d = np.where(inside, df[np.clip(fy, 0, h - 1).astype(int), np.clip(fx, 0, w - 1).astype(int)],
+                 0.0)
+    d = d - np.hypot(x - (fx + 0.5) * res, y - (fy + 0.5) * res)
+    for k in range(len(obs["radius"])):
+        if not obs["mask"][k]:
+            continue
+        u = obs["velocity"][k] if cfg.predict_obstacles else np.zeros(2)
+        ox = obs["position"][k][0] + u[0] * t
+        oy = obs["position"][k][1] + u[1] * t
+        d = np.minimum(d, np.hypot(x - ox, y - oy) - obs["radius"][k])
+    return d - cfg.robot_radius
+
+
+def wrap(a):
+    a = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return np.where(a == -np.pi, np.pi, a)
+
+
+def ref_step(params: dict, cfg: DWAConfig, case: dict) -> dict:
+    pose, vel = case["pose"].astype(np.float64), case["velocity"].astype(np.float64)
+    df, occ, res, obs = case["df"], case["occ"], case["res"], case["obs"]
+    v_lo = min(max(vel[0] - cfg.a_max * cfg.dt, cfg.v_min), cfg.v_max)
+    v_hi = min(max(vel[0] + cfg.a_max * cfg.dt, cfg.v_min), cfg.v_max)
+    w_lo = min(max(vel[1] - cfg.alpha_max * cfg.dt, -cfg.omega_max), cfg.omega_max)
+    w_hi = min(max(vel[1] + cfg.alpha_max * cfg.dt, -cfg.omega_max), cfg.omega_max)
+    vs = np.linspace(v_lo, v_hi, cfg.n_v) if cfg.n_v > 1 else [(v_lo + v_hi) / 2]
+    ws = np.linspace(w_lo, w_hi, cfg.n_omega) if cfg.n_omega > 1 else [(w_lo + w_hi) / 2]
+    t = cfg.dt * np.arange(1, cfg.horizon + 1)
+    target = case["local_goal"] if cfg.heading_to_key_node else case["goal"]
+    rows = []
+    for v in vs:
+        for w in ws:
+            x, y, th = ref_rollout(pose, v, w, t)
+            c = ref_clearance(x, y, t, df, res, cfg, obs)
+            bad = np.nonzero(c < 0)[0]
+            if len(bad) == 0:
+                admissible = True
+            else:
+                k = bad[0]  # samples before the first contact
+                admissible = k > 0 and v * v <= 2 * cfg.a_max * abs(v) * k * cfg.dt
+            if math.hypot(target[1] - y[-1], target[0] - x[-1]) < 1e-6:
+                heading = 1.0  # documented convention: ending on the target faces it
+            else:
+                bearing = math.atan2(target[1] - y[-1], target[0] - x[-1])
+                heading = 1 - abs(wrap(bearing - th[-1])) / np.pi
+            dist = min(max(c.min() - params["safety_distance"], 0.0), cfg.sensor_range)
+            velocity = (v - cfg.v_min) / (cfg.v_max - cfg.v_min)
+            rows.append((v, w, admissible, heading, dist, velocity, c.min()))
+    a = np.array(rows, dtype=np.float64)
+    adm = a[:, 2] > 0.5
+    alpha = params["alpha"]
+    rho = None
+    if cfg.density_scaled_alpha:
+        h, w_ = occ.shape
+        r = int(np.floor(cfg.sensor_range / res))
+        cx, cy = int(np.floor(pose[0] / res)), int(np.floor(pose[1] / res))
+        blocked = 0
+        for yy in range(cy - r, cy + r + 1):
+            for xx in range(cx - r, cx + r + 1):
+                blocked += 1 if not (0 <= xx < w_ and 0 <= yy < h) else int(occ[yy, xx])
+        rho = blocked / (2 * r + 1) ** 2
+        alpha = alpha * math.exp(params["density_factor"] * (cfg.density_reference - rho))
+
+    def norm(col):
+        s = col[adm].sum()
+        return col / s if s > 0 else np.zeros_like(col)
+
+    score = (alpha * norm(a[:, 3]) + params["delta"] * norm(a[:, 4])
+             + params["gamma"] * norm(a[:, 5]))
+    out = {"controls": a[:, :2], "admissible": adm, "score": score, "clearance": a[:, 6],
+           "heading": a[:, 3], "rho": rho, "alpha_eff": alpha}
+    if adm.any():
+        i = int(np.argmax(np.where(adm, score, -np.inf)))
+        out.update(index=i, control=a[i, :2], recovering=False)
+    else:
+        # Recovery as documented: brake hard, turn toward the target at the stoppable rate, back
+        # off when reversing is allowed and it increases clearance.
+        err = wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
+        rate = min(cfg.omega_max, math.sqrt(2 * cfg.alpha_max * abs(err)))
+        w = min(max(math.copysign(rate, err) if err != 0 else 0.0, w_lo), w_hi)
+        v = min(max(0.0, v_lo), v_hi)
+        if cfg.v_min < 0:
+            xb, yb, _ = ref_rollout(pose, v_lo, w, np.array([cfg.dt]))
+            t1 = np.array([cfg.dt])
+            c_back = ref_clearance(xb, yb, t1, df, res, cfg, obs)[0]
+            c_stay = ref_clearance(np.array([pose[0]]), np.array([pose[1]]), t1, df, res, cfg,
+                                   obs)[0]
+            if c_back > c_stay:
+                v = v_lo
+        out.update(index=-1, control=np.array([v, w]), recovering=True)
+    return out
+
+
+# ============================================================================ random cases
+def random_map(rng, h=28, w=28, density=0.06):
+    occ = rng.random((h, w)) < density
+    for _ in range(rng.integers(1, 4)):  # a few rack-like bars
+        y, x = rng.integers(0, h - 2), rng.integers(0, w - 8)
+        occ[y:y + 2, x:x + rng.integers(4, 8)] = True
+    return occ
+
+
+def random_case(rng, cfg: DWAConfig, res=None, near_wall=False) -> dict:
+    res = float(rng.choice([0.25, 0.5])) if res is None else res
+    occ = random_map(rng)
+    grid = Grid(occ, res)
+    df = ref_distance_field(occ, res)
+    # The clearance lower bound can lose up to res/sqrt(2): keep ordinary starts clear of that,
+    # near-wall starts close to (sometimes in) contact.
+    margin = cfg.robot_radius + (0.1 if near_wall else 0.75 * res + 0.1)
+    free = np.argwhere(df > min(margin, df.max() - 1e-9))
+    cy, cx = free[rng.integers(len(free))]
+    xy = (np.array([cx, cy]) + rng.random(2)) * res
+    pose = np.array([xy[0], xy[1], rng.uniform(-np.pi, np.pi)])
+    velocity = np.array([rng.uniform(max(cfg.v_min, 0.0 if rng.random() < 0.7 else cfg.v_min),
+                                     cfg.v_max),
+                         rng.uniform(-cfg.omega_max, cfg.omega_max)])
+    if rng.random() < 0.15:
+        velocity[:] = 0.0
+    k = cfg.max_obstacles
+    radius = rng.uniform(0.15, 0.4, k)
+    position = np.empty((k, 2))
+    for j in range(k):  # obstacles start clear of the robot (mostly: 5 % may overlap)
+        while True:
+            position[j] = xy + rng.uniform(-2.5, 2.5, 2)
+            if (np.hypot(*(position[j] - xy)) > radius[j] + cfg.robot_radius + 0.2
+                    or rng.random() < 0.05):
+                break
+    obs = {"position": position, "velocity": rng.uniform(-0.8, 0.8, (k, 2)), "radius": radius,
+           "mask": rng.random(k) < 0.7}
+    return {"grid": grid, "occ": occ, "df": df, "res": res, "pose": pose, "velocity": velocity,
+            "local_goal": xy + rng.uniform(-3, 3, 2),
+            "goal": rng.uniform(0, occ.shape[1] * res, 2), "obs": obs}
+
+
+def jax_args(case: dict, pad_to=None):
+    f32 = lambda a: jnp.asarray(np.asarray(a, np.float32))
+    o = case["obs"]
+    return (RobotState(f32(case["pose"]), f32(case["velocity"])), f32(case["local_goal"]),
+            f32(case["goal"]), static_world_from_grid(case["grid"], pad_to),
+            Obstacles(f32(o["position"]), f32(o["velocity"]), f32(o["radius"]),
+                      jnp.asarray(o["mask"])))
+
+
+def random_params(rng) -> DWAParams:
+    return DWAParams.default(alpha=rng.uniform(0.01, 0.3), delta=rng.uniform(0.01, 0.3),
+                             gamma=rng.uniform(0.01, 0.3), safety_distance=rng.uniform(0, 0.4),
+                             density_factor=rng.uniform(0, 3))
+
+
+def assert_same_choice(out, ref, ref_scores_tol=1e-6):
+    """Same control, or (float32 near-tie) a control the reference scores as equally good."""
+    assert bool(out.recovering) == ref["recovering"]
+    if ref["recovering"]:
+        np.testing.assert_allclose(np.asarray(out.control), ref["control"], atol=2e-5)
+        assert int(out.index) == -1
+        return
+    i = int(out.index)
+    if i != ref["index"]:
+        assert ref["admissible"][i], "JAX picked a candidate the reference finds inadmissible"
+        best = ref["score"][ref["index"]]
+        assert ref["score"][i] >= best - ref_scores_tol * max(1.0, abs(best)), (
+            i, ref["index"], ref["score"][i], best)
+    np.testing.assert_allclose(np.asarray(out.control), ref["controls"][i], atol=2e-5)
+
+
+# ============================================================================ tests
+@pytest.mark.parametrize("variant", ["improved", "traditional", "reverse"])
+def test_matches_numpy_reference(variant):
+    cfg = CONFIGS[variant]
+    rng = np.random.default_rng({"improved": 1, "traditional": 2, "reverse": 3}[variant])
+    n_same = n_recover = 0
+    n = 30
+    for trial in range(n):
+        case = random_case(rng, cfg, near_wall=trial % 3 == 0)
+        params = random_params(rng)
+        ref = ref_step(params.to_dict(), cfg, case)
+        out = STEP(params, cfg, *jax_args(case))
+        assert_same_choice(out, ref)
+        n_same += int(out.index) == ref["index"]
+        n_recover += ref["recovering"]
+        # Admissible counts agree up to candidates whose first contact sits on a float tie.
+        assert abs(int(out.n_admissible) - int(ref["admissible"].sum())) <= 2
+    assert n_same >= n - 3  # exact index agreement is the rule, near-ties the exception
+
+
+def test_scores_match_reference_terms():
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(7)
+    for _ in range(8):
+        case = random_case(rng, cfg)
+        params = random_params(rng)
+        ref = ref_step(params.to_dict(), cfg, case)
+        sc = SCORE(params, cfg, *jax_args(case))
+        np.testing.assert_allclose(np.asarray(sc.controls), ref["controls"], atol=2e-6)
+        np.testing.assert_allclose(np.asarray(sc.geometry.heading), ref["heading"], atol=2e-4)
+        np.testing.assert_allclose(float(sc.geometry.density), ref["rho"], atol=1e-6)
+        np.testing.assert_allclose(float(sc.alpha_eff), ref["alpha_eff"], rtol=1e-5)
+        # Clearance: the same lower bound, except where a sample sits within float error of a
+        # cell boundary (either neighbouring cell gives a valid bound); those are rare.
+        diff = np.abs(np.asarray(sc.clearance) - ref["clearance"])
+        assert np.mean(diff < 1e-4) > 0.97
+
+
+def test_padding_does_not_change_the_step():
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        case = random_case(rng, cfg)
+        params = random_params(rng)
+        a = STEP(params, cfg, *jax_args(case))
+        b = STEP(params, cfg, *jax_args(case, pad_to=(40, 37)))
+        chex.assert_trees_all_close(a, b, atol=1e-6)
+
+
+def _batch(cases):
+    args = [jax_args(c) for c in cases]
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *args)
+
+
+def test_vmap_over_states_and_params_equals_unbatched():
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(5)
+    base = random_case(rng, cfg)
+    cases = []
+    for _ in range(4):  # same map, different states and obstacles
+        c = random_case(rng, cfg)
+        c.update(grid=base["grid"], occ=base["occ"], df=base["df"], res=base["res"])
+        cases.append(c)
+    params = DWAParams.default()
+    state, lg, g, _, obs = _batch(cases)
+    world = jax_args(base)[3]
+    batched = jax.jit(jax.vmap(dwa_step, in_axes=(None, None, 0, 0, 0, None, 0)),
+                      static_argnums=1)(params, cfg, state, lg, g, world, obs)
+    for i, c in enumerate(cases):
+        s, lg1, g1, _, o1 = jax_args(c)
+        single = STEP(params, cfg, s, lg1, g1, world, o1)
+        chex.assert_trees_all_close(jax.tree.map(lambda x, i=i: x[i], batched), single, atol=1e-6)
+
+    # vmap over parameter sets (gymnax style: in_axes=(0, None, ...)).
+    plist = [random_params(rng) for _ in range(3)]
+    pstack = jax.tree.map(lambda *xs: jnp.stack(xs), *plist)
+    s, lg1, g1, w1, o1 = jax_args(cases[0])
+    over_p = jax.jit(jax.vmap(dwa_step, in_axes=(0, None, None, None, None, None, None)),
+                     static_argnums=1)(pstack, cfg, s, lg1, g1, w1, o1)
+    for i, p in enumerate(plist):
+        single = STEP(p, cfg, s, lg1, g1, w1, o1)
+        chex.assert_trees_all_close(jax.tree.map(lambda x, i=i: x[i], over_p), single,
+                                    atol=1e-6)
+
+
+def test_jit_equals_no_jit():
+    cfg = CONFIGS["reverse"]
+    rng = np.random.default_rng(9)
+    for _ in range(3):
+        case = random_case(rng, cfg)
+        params = random_params(rng)
+        args = jax_args(case)
+        with jax.disable_jit():
+            eager = dwa_step(params, cfg, *args)
+        chex.assert_trees_all_close(STEP(params, cfg, *args), eager, atol=1e-5)
+
+
+def test_compiles_once_per_shape():
+    cfg = CONFIGS["reverse"]
+    step = jax.jit(chex.assert_max_traces(dwa_step, n=1), static_argnames="config")
+    rng = np.random.default_rng(13)
+    base = random_case(rng, cfg)
+    for _ in range(4):
+        case = random_case(rng, cfg)
+        case.update(grid=base["grid"])  # same map shape
+        params = random_params(rng)
+        jax.block_until_ready(step(params, cfg, *jax_args(case)))
+
+
+def test_controls_stay_in_the_dynamic_window_also_in_recovery():
+    rng = np.random.default_rng(17)
+    for name in ("improved", "reverse"):
+        cfg = CONFIGS[name]
+        for trial in range(12):
+            case = random_case(rng, cfg, near_wall=True)
+            if trial % 2:  # crowd the robot so that recovery is common
+                k = cfg.max_obstacles
+                case["obs"]["position"] = case["pose"][None, :2] + rng.uniform(-0.7, 0.7, (k, 2))
+                case["obs"]["mask"] = np.ones(k, bool)
+            args = jax_args(case)
+            out = STEP(random_params(rng), cfg, *args)
+            b = window_bounds(args[0].velocity, cfg)
+            v, w = (float(x) for x in out.control)
+            assert float(b.v_lo) <= v <= float(b.v_hi)
+            assert float(b.omega_lo) <= w <= float(b.omega_hi)
+            cands = np.asarray(dynamic_window(args[0].velocity, cfg))
+            assert np.all(cands[:, 0] >= float(b.v_lo)) and np.all(cands[:, 0] <= float(b.v_hi))
+            assert np.all(cands[:, 1] >= float(b.omega_lo))
+            assert np.all(cands[:, 1] <= float(b.omega_hi))
+
+
+def _boxed_in_case(cfg, velocity=(0.0, 0.0)):
+    """A robot in a one-cell pocket with obstacles around it: nothing is admissible."""
+    occ = np.ones((9, 9), dtype=bool)
+    occ[4, 4] = False
+    grid = Grid(occ, 1.0)
+    k = cfg.max_obstacles
+    obs = {"position": np.array([[4.5, 4.5]] * k), "velocity": np.zeros((k, 2)),
+           "radius": np.full(k, 0.3), "mask": np.zeros(k, bool)}
+    return {"grid": grid, "occ": occ, "df": ref_distance_field(occ, 1.0), "res": 1.0,
+            "pose": np.array([4.5, 4.3, 0.5]), "velocity": np.array(velocity),
+            "local_goal": np.array([8.0, 8.0]), "goal": np.array([0.5, 8.0]), "obs": obs}
+
+
+def test_boxed_in_recovers_without_nan():
+    for name in ("improved", "traditional", "reverse"):
+        cfg = CONFIGS[name]
+        # Robot (radius 0.3 m) in a 1 m pocket, a disc overlapping it: every candidate's first
+        # sample is in contact.
+        # At rest the v = 0 candidates stay put in contact: only the first-sample rule rejects.
+        case = _boxed_in_case(cfg, velocity=(0.05, 0.0) if name == "traditional" else (0, 0))
+        case["pose"] = np.array([4.5, 4.5, 0.5])
+        case["obs"]["mask"][0] = True
+        case["obs"]["position"][0] = [5.0, 4.5]
+        params = DWAParams.default()
+        out = STEP(params, cfg, *jax_args(case))
+        ref = ref_step(params.to_dict(), cfg, case)
+        assert bool(out.recovering) and ref["recovering"]
+        assert int(out.n_admissible) == 0 and int(out.index) == -1
+        assert np.all(np.isfinite(np.asarray(out.control)))
+        assert np.isfinite(float(out.predicted_clearance))
+        np.testing.assert_allclose(np.asarray(out.control), ref["control"], atol=2e-5)
+        sc = SCORE(params, cfg, *jax_args(case))
+        assert np.all(np.isfinite(np.asarray(sc.score)))
+
+
+def test_recovery_backs_off_only_when_reversing_is_allowed_and_it_helps():
+    cfg = CONFIGS["reverse"]
+    case = _boxed_in_case(cfg)
+    case["occ"] = np.zeros((9, 9), dtype=bool)
+    case["grid"] = Grid(case["occ"], 1.0)
+    case["df"] = ref_distance_field(case["occ"], 1.0)
+    case["pose"] = np.array([4.5, 4.5, 0.0])  # facing +x
+    case["obs"]["mask"][0] = True
+    case["obs"]["position"][0] = [5.05, 4.5]  # overlapping the robot's front
+    out = STEP(DWAParams.default(), cfg, *jax_args(case))
+    assert bool(out.recovering)
+    assert float(out.control[0]) < 0  # backs away
+    forward_only = CONFIGS["improved"]
+    out = STEP(DWAParams.default(), forward_only,
+               *jax_args(_pad_obs(case, forward_only.max_obstacles)))
+    assert bool(out.recovering)
+    assert float(out.control[0]) >= 0  # may not reverse: brakes
+
+
+def _pad_obs(case, k):
+    o = case["obs"]
+    n = len(o["radius"])
+    pad = lambda a, fill: np.concatenate([a, np.full((k - n,) + a.shape[1:], fill)])
+    return {**case, "obs": {"position": pad(o["position"], 0.0),
+                            "velocity": pad(o["velocity"], 0.0),
+                            "radius": pad(o["radius"], 0.3), "mask": pad(o["mask"], False)}}
+
+
+@pytest.mark.parametrize("where", ["zero_velocity", "cell_boundary", "on_target", "off_map"])
+def test_no_nan_edge_cases(where):
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(23)
+    case = random_case(rng, cfg, res=0.5)
+    if where == "zero_velocity":
+        case["velocity"] = np.zeros(2)
+        case["obs"]["velocity"] = np.zeros_like(case["obs"]["velocity"])
+    elif where == "cell_boundary":
+        case["pose"][:2] = np.floor(case["pose"][:2] / 0.5) * 0.5  # exactly on a cell corner
+        case["pose"][2] = 0.0
+        case["velocity"] = np.array([0.3, 0.0])
+    elif where == "on_target":
+        case["local_goal"] = case["goal"] = case["pose"][:2].copy()
+        case["velocity"] = np.zeros(2)
+    else:
+        case["pose"][:2] = [-3.0, 40.0]
+    params = DWAParams.default()
+    out = STEP(params, cfg, *jax_args(case))
+    for leaf in jax.tree.leaves(out):
+        assert np.all(np.isfinite(np.asarray(leaf, np.float64)))
+    sc = SCORE(params, cfg, *jax_args(case))
+    assert np.all(np.isfinite(np.asarray(sc.score)))
+    if where == "off_map":
+        assert bool(out.recovering)  # outside the map counts as blocked
+    ref = ref_step(params.to_dict(), cfg, case)
+    assert_same_choice(out, ref)
+
+
+def test_score_gradients_wrt_params_are_finite():
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(29)
+    cases = [random_case(rng, cfg) for _ in range(3)]
+    boxed = _boxed_in_case(cfg)
+    boxed["obs"]["mask"][0] = True
+    boxed["obs"]["position"][0] = [5.0, 4.5]
+    cases.append(_pad_obs(boxed, cfg.max_obstacles))
+    z = cases[0]
+    z["velocity"] = np.zeros(2)
+
+    def soft_choice(params, args):
+        # The differentiable relaxation the gradient-tuning code will use: softmax over the
+        # admissible scores, expected speed.
+        sc = score_candidates(params, cfg, *args)
+        logits = jnp.where(sc.admissible, sc.score / 1e-3, -1e30)
+        p = jax.nn.softmax(logits)
+        return jnp.sum(p * sc.controls[:, 0]) + jnp.sum(sc.score)
+
+    grad = jax.jit(jax.grad(soft_choice))
+    for c in cases:
+        g = grad(DWAParams.default(), jax_args(c))
+        for name, leaf in g._asdict().items():
+            assert np.isfinite(float(leaf)), name
