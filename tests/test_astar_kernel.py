@@ -134,7 +134,7 @@ def test_traditional_and_optimal_equal_dijkstra(problem):
         assert res.length == pytest.approx(ref, abs=1e-9)
         # both open lists, same optimal length
         for queue in ("heap", "bucket"):
-            found, _, cells, _ = kernel.search(grid, start, goal,
+            found, _, _, cells, _ = kernel.search(grid, start, goal,
                                                corner_cutting=config.corner_cutting, weight=1.0,
                                                node_adaptive=False, queue=queue)
             assert found
@@ -149,7 +149,7 @@ def test_kinematic_search_equals_dijkstra_on_heading_states(problem, r_min):
     ref = heading_graph_length(occ, start, goal, r_min)
     allowed = kernel.turn_allowed_table(r_min)
     for queue in ("heap", "bucket"):
-        found, _, cells, _ = kernel.search(grid, start, goal, corner_cutting=False, weight=1.0,
+        found, _, _, cells, _ = kernel.search(grid, start, goal, corner_cutting=False, weight=1.0,
                                            node_adaptive=False, turn_allowed=allowed, queue=queue)
         assert found == bool(np.isfinite(ref))
         if found:
@@ -196,6 +196,14 @@ def test_expanded_mask_counts_expanded_cells():
     occ[0, 0] = occ[24, 24] = False
     grid = Grid(occ)
     res = plan(grid, (0, 0), (24, 24), AStarConfig.optimal(), record_expanded=True)
+    assert res.found
     assert res.expanded_mask.shape == (25, 25)
-    assert int(res.expanded_mask.sum()) == res.expanded
+    assert int(res.expanded_mask.sum()) == res.expanded == res.expanded_cells
     assert not np.any(res.expanded_mask & occ)
+    # with headings a cell can be expanded once per incoming direction
+    kin = plan(grid, (0, 0), (24, 24), AStarConfig.optimal().replace(kinematic=True),
+               record_expanded=True)
+    assert kin.found
+    assert int(kin.expanded_mask.sum()) == kin.expanded_cells <= kin.expanded
+    assert kin.expanded_cells < kin.expanded
+    assert not kin.expanded_mask[24, 24]

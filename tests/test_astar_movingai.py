@@ -1,4 +1,4 @@
-"""AStarConfig.optimal() reproduces MovingAI optimal_length on every line of the *-even-1.scen files."""
+"""AStarConfig.optimal() reproduces optimal_length on every line of the MovingAI *-even-1.scen."""
 
 import numpy as np
 import pytest

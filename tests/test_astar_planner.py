@@ -138,7 +138,9 @@ def _tangent_arc_radius(u, v):
     delta = abs(math.atan2(u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1]))
     if delta < 1e-9:
         return math.inf
-    return min(math.hypot(*u), math.hypot(*v)) / 2 / math.tan(delta / 2) if delta < math.pi - 1e-9 else 0.0
+    if delta > math.pi - 1e-9:
+        return 0.0
+    return min(math.hypot(*u), math.hypot(*v)) / 2 / math.tan(delta / 2)
 
 
 @pytest.mark.parametrize("r_cells", [0.3, 0.6, 1.0])

@@ -29,6 +29,10 @@ def brute_seg_dist(points, a, b):
     return np.hypot(*(points - proj).T)
 
 
+def _len(p):
+    return np.hypot(*np.diff(p, axis=0).T).sum()
+
+
 def _cross(u, v):
     return u[0] * v[1] - u[1] * v[0]
 
@@ -88,10 +92,10 @@ def test_bidirectional_is_at_least_as_short_as_each_pass():
             continue
         pts = np.ascontiguousarray(grid.cell_to_world(res.cells))
         fwd = pts[greedy_line_of_sight(grid.occupancy, 1.0, pts, 0.8)]
-        bwd = pts[::-1][greedy_line_of_sight(grid.occupancy, 1.0, np.ascontiguousarray(pts[::-1]), 0.8)]
+        rev = np.ascontiguousarray(pts[::-1])
+        bwd = rev[greedy_line_of_sight(grid.occupancy, 1.0, rev, 0.8)]
         both = smooth_path(grid, res.cells, 0.8)
-        L = lambda p: np.hypot(*np.diff(p, axis=0).T).sum()
-        assert L(both) <= min(L(fwd), L(bwd)) + 1e-9
+        assert _len(both) <= min(_len(fwd), _len(bwd)) + 1e-9
 
 
 def test_unsmoothed_key_nodes_are_turning_points():
@@ -135,7 +139,7 @@ def test_path_metrics_by_hand():
     assert m.length == pytest.approx(4 + 4 + math.hypot(4, 4))
     assert m.turns == 2
     assert m.turn_angle_deg == pytest.approx(90 + 45)
-    # nearest: the map edge at 0.5 m from the first vertex; blocked (5, 5) square is 0.5 from (4.5, 4.5)
+    # nearest: the map edge 0.5 m from the first vertex; the (5, 5) square 0.5 m from (4.5, 4.5)
     assert m.min_clearance == pytest.approx(0.5)
     q = np.array([[1.5, 1.5], [3.5, 1.5], [3.5, 3.5], [3.4, 1.0]])
     m2 = path_metrics(grid, q)

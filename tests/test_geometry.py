@@ -68,7 +68,8 @@ def test_point_segment_distance_matches_dense_sampling():
 
 def test_point_segment_distance_is_not_the_line_distance():
     # beyond the end the distance is to the end point, not to the infinite line
-    assert point_segment_distance([3.0, 1.0], [0.0, 0.0], [1.0, 0.0]) == pytest.approx(np.hypot(2, 1))
+    d = point_segment_distance([3.0, 1.0], [0.0, 0.0], [1.0, 0.0])
+    assert d == pytest.approx(np.hypot(2, 1))
     assert point_segment_distance([0.0, 5.0], [0.0, 0.0], [0.0, 1.0]) == pytest.approx(4.0)
 
 
@@ -88,10 +89,11 @@ def test_points_polyline_distance():
     pts = rng.uniform(-1, 6, (30, 2))
     d = points_polyline_distance(pts, poly)
     dense = np.concatenate([_dense(poly[i], poly[i + 1]) for i in range(len(poly) - 1)])
-    brute = np.min(np.hypot(pts[:, None, 0] - dense[None, :, 0], pts[:, None, 1] - dense[None, :, 1]),
-                   axis=1)
+    brute = np.min(np.hypot(pts[:, None, 0] - dense[None, :, 0],
+                            pts[:, None, 1] - dense[None, :, 1]), axis=1)
     np.testing.assert_allclose(d, brute, atol=5e-3)
-    assert points_polyline_distance(pts[:2], poly[:1])[0] == pytest.approx(np.hypot(*(pts[0] - poly[0])))
+    one = points_polyline_distance(pts[:2], poly[:1])[0]
+    assert one == pytest.approx(np.hypot(*(pts[0] - poly[0])))
 
 
 @pytest.mark.parametrize("res", [1.0, 0.25])

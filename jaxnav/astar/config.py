@@ -32,12 +32,13 @@ ADAPTIVE_MODES = ("off", "query", "node")
 #: corner cutting, which passes blocked centres at >= 1 cell, is itself safe).
 DEFAULT_SAFETY_CELLS = 0.8
 
-#: Default minimum turning radius when the kinematic constraint is on, in cells. With the tangent-arc
-#: rule of :func:`jaxnav.astar.kernel.turn_radius_table`, half a cell allows 45 deg turns (radius
-#: 1.207) and 90 deg corners (0.5 orthogonal, 0.707 diagonal) and forbids 135 deg hairpins (0.207)
-#: and reversing (0). A larger default (0.6-1.2 cells, forbidding 90 deg corners) made paths on
-#: 25 %-dense 50x50 random maps ~24 % longer and cost the search its node savings (measured with
-#: ``jaxnav bench astar``); give ``min_turn_radius_m`` for a real vehicle.
+#: Default minimum turning radius when the kinematic constraint is on, in cells. With the
+#: tangent-arc rule of :func:`jaxnav.astar.kernel.turn_radius_table`, half a cell allows 45 deg
+#: turns (radius 1.207) and 90 deg corners (0.5 orthogonal, 0.707 diagonal) and forbids 135 deg
+#: hairpins (0.207) and reversing (0). In the bench ablation (50x50 maps, 25 % obstacles) 0.75 cells,
+#: which also forbids the orthogonal 90 deg corner, made improved paths ~16 % longer and lost the
+#: node savings (more states expanded than traditional A*). Give ``min_turn_radius_m`` for a real
+#: vehicle.
 DEFAULT_TURN_RADIUS_CELLS = 0.5
 
 

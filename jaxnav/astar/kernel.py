@@ -2,8 +2,8 @@
 
 Graph: 8-connected grid, straight step 1 cell, diagonal step sqrt 2 cells (the caller scales by the
 resolution). Directions ``k = 0..7`` are ``(dx, dy)`` = E, SE, S, SW, W, NW, N, NE, i.e. heading
-``k * 45 deg`` from +x towards +y (DESIGN §2). The occupancy is padded with a ring of blocked cells so
-that neighbour tests need no bounds checks.
+``k * 45 deg`` from +x towards +y (DESIGN §2). The occupancy is padded with a ring of blocked cells
+so that neighbour tests need no bounds checks.
 
 Search:
 
@@ -40,12 +40,20 @@ radius each transition needs). The start
 has no incoming heading (every first step allowed) unless a start direction is given. Any state on
 the goal cell ends the search.
 
+Dominance pruning (headings only, exact): the successors of a state ``(c, d)`` depend on ``d`` only
+through the set of steps allowed after it. Each cell keeps the union ``cmask`` of those sets over
+its expanded states and the largest ``g`` ``cg`` among them; a state whose allowed set lies inside
+``cmask`` with ``g >= cg`` can do nothing those states did not already do at no greater cost, so it
+is neither pushed nor, if already queued, expanded. ``expanded`` counts the states actually
+expanded; ``cells_expanded`` the distinct cells (the paper's "search space").
+
 Array indices are cast to unsigned before indexing: numba then skips its negative-index wraparound
 code, which made the inner loop about 15 % slower.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import weakref
@@ -94,15 +102,38 @@ def turn_radius_table() -> np.ndarray:
     return out
 
 
-def turn_allowed_table(min_radius_cells: float) -> np.ndarray:
-    """``(8, 8)`` uint8, ``[d_in, d_out]``: 1 where the radius >= R_min (relative tol. 1e-9)."""
-    return (turn_radius_table() >= min_radius_cells * (1.0 - 1e-9)).astype(np.uint8)
-
-
-_R = turn_radius_table()
+_RADIUS = turn_radius_table()
+_RADIUS.setflags(write=False)
 #: The largest radius of any turning transition (45 deg turns): R_min above it forbids all turns.
-MAX_TURN_RADIUS_CELLS = float(np.max(_R[np.isfinite(_R)]))
-del _R
+MAX_TURN_RADIUS_CELLS = float(np.max(_RADIUS[np.isfinite(_RADIUS)]))
+
+
+@functools.lru_cache(maxsize=64)
+def _allowed(min_radius_cells: float) -> np.ndarray:
+    out = (_RADIUS >= min_radius_cells * (1.0 - 1e-9)).astype(np.uint8)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _masks(table_bytes: bytes) -> np.ndarray:
+    t = np.frombuffer(table_bytes, dtype=np.uint8).reshape(8, 8)
+    out = np.array([sum(int(t[d, k]) << k for k in range(8)) for d in range(8)], dtype=np.uint8)
+    out.setflags(write=False)
+    return out
+
+
+def turn_masks(allowed: np.ndarray) -> np.ndarray:
+    """``(8,)`` uint8: bit ``k`` of entry ``d`` set where step ``k`` may follow step ``d``."""
+    return _masks(np.ascontiguousarray(allowed, dtype=np.uint8).tobytes())
+
+
+def turn_allowed_table(min_radius_cells: float) -> np.ndarray:
+    """``(8, 8)`` uint8, ``[d_in, d_out]``: 1 where the radius >= R_min (relative tol. 1e-9).
+
+    Read-only and cached per radius.
+    """
+    return _allowed(float(min_radius_cells))
 
 
 # ----------------------------------------------------------------------------- small pieces
@@ -176,8 +207,127 @@ def _walk_back(par, end, offs, wp, sh):
 
 # ----------------------------------------------------------------------------- bucket queue
 @numba.njit(cache=True, nogil=True)
-def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, stamp, g, pf, pn,
-                 pp, par, gen):
+def astar_bucket_cells(free, wp, start, goal, w, corner_cut, stamp, g, pf, pn, pp, par, gen):
+    """:func:`astar_bucket` specialised to cell states (no headings): the hot path of traditional
+    and optimal A*, written out once more because a runtime ``kin`` flag cost ~10 %."""
+    dxs, dys, offs, cost = _steps(wp)
+    head = np.full(BUCKET_COUNT, -1, dtype=np.int32)
+    bmask = BUCKET_COUNT - 1
+    inv = BUCKET_INV
+    inv_wp = 1.0 / wp
+    gx = goal % wp
+    gy = goal // wp
+    so = 2 * gen
+    sc = 2 * gen + 1
+    hx = float(start % wp - gx)
+    hy = float(start // wp - gy)
+    f0 = w * math.sqrt(hx * hx + hy * hy)
+    cur = int(f0 * inv)
+    u0 = _U(start)
+    stamp[u0] = so
+    g[u0] = 0.0
+    pf[u0] = f0
+    pn[u0] = -1
+    pp[u0] = -1
+    par[u0] = -1
+    head[_U(cur & bmask)] = start
+    count = 1
+    expanded = 0
+    found = False
+    while count > 0:
+        hb = _U(cur & bmask)
+        while head[hb] == -1:
+            cur += 1
+            hb = _U(cur & bmask)
+        s = head[hb]
+        bf = pf[_U(s)]
+        bg = g[_U(s)]
+        e = pn[_U(s)]
+        while e != -1:
+            ue = _U(e)
+            fe = pf[ue]
+            if fe < bf or (fe == bf and g[ue] > bg):
+                s = e
+                bf = fe
+                bg = g[ue]
+            e = pn[ue]
+        us = _U(s)
+        a = pp[us]
+        b = pn[us]
+        if a == -1:
+            head[hb] = b
+        else:
+            pn[_U(a)] = b
+        if b != -1:
+            pp[_U(b)] = a
+        count -= 1
+        stamp[us] = sc
+        if s == goal:
+            found = True
+            break
+        expanded += 1
+        # y = s // wp without an integer division (exact after the correction)
+        y = int(s * inv_wp)
+        x = s - y * wp
+        if x < 0:
+            y -= 1
+            x += wp
+        elif x >= wp:
+            y += 1
+            x -= wp
+        for k in range(8):
+            t = s + offs[k]
+            if free[_U(t)] == 0:
+                continue
+            if (k & 1) == 1 and not corner_cut:
+                if free[_U(s + offs[k - 1])] == 0 or free[_U(s + offs[(k + 1) & 7])] == 0:
+                    continue
+            ut = _U(t)
+            ng = bg + cost[k]
+            st = stamp[ut]
+            if st == sc:
+                continue
+            if st == so:
+                if ng >= g[ut]:
+                    continue
+                a = pp[ut]
+                b = pn[ut]
+                if a == -1:
+                    bi = int(pf[ut] * inv)
+                    if bi < cur:
+                        bi = cur
+                    head[_U(bi & bmask)] = b
+                else:
+                    pn[_U(a)] = b
+                if b != -1:
+                    pp[_U(b)] = a
+                count -= 1
+            dx = float(x + dxs[k] - gx)
+            dy = float(y + dys[k] - gy)
+            f = ng + w * math.sqrt(dx * dx + dy * dy)
+            stamp[ut] = so
+            g[ut] = ng
+            pf[ut] = f
+            par[ut] = k
+            bi = int(f * inv)
+            if bi < cur:
+                bi = cur
+            hb2 = _U(bi & bmask)
+            h0 = head[hb2]
+            pn[ut] = h0
+            pp[ut] = -1
+            if h0 != -1:
+                pp[_U(h0)] = t
+            head[hb2] = t
+            count += 1
+    if not found:
+        return False, expanded, expanded, np.empty((0, 2), dtype=np.int64)
+    return True, expanded, expanded, _walk_back(par, goal, offs, wp, 0)
+
+
+@numba.njit(cache=True, nogil=True)
+def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, amask, start_dir, stamp, g,
+                 pf, pn, pp, par, cstamp, cmask, cg, gen):
     """A* with the bucket queue; needs a consistent heuristic (``0 <= w <= 1``).
 
     Args:
@@ -192,8 +342,8 @@ def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, 
             least ``Hp*Wp`` states long (``8*Hp*Wp`` with ``kin``).
         gen: this query's generation (>= 1).
     Returns:
-        ``(found, expanded, path)``: path ``(N, 2)`` int64 unpadded cells start..goal, empty when
-        not found.
+        ``(found, expanded, cells_expanded, path)``: states expanded, distinct cells among them,
+        and the path ``(N, 2)`` int64 unpadded cells start..goal (empty when not found).
     """
     dxs, dys, offs, cost = _steps(wp)
     sh = 3 if kin else 0
@@ -220,6 +370,7 @@ def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, 
     head[_U(cur & bmask)] = s0
     count = 1
     expanded = 0
+    cells_expanded = 0
     end = -1
     wpu = _U(wp)
     while count > 0:
@@ -250,15 +401,30 @@ def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, 
         if b != -1:
             pp[_U(b)] = a
         count -= 1
-        stamp[us] = sc
         c = s >> sh
         if c == goal:
+            stamp[us] = sc
             end = s
             break
-        expanded += 1
+        stamp[us] = sc
         din = s & 7
         any_turn = (not kin) or (s == s0 and start_dir < 0)
         uc = _U(c)
+        if kin:
+            am = 255 if any_turn else int(amask[din])
+            if cstamp[uc] == gen:
+                cm = int(cmask[uc])
+                if (am & (255 - cm)) == 0 and cg[uc] <= bg:
+                    continue  # dominated: states of this cell already expanded cover it
+                cmask[uc] = cm | am
+                if bg > cg[uc]:
+                    cg[uc] = bg
+            else:
+                cstamp[uc] = gen
+                cmask[uc] = am
+                cg[uc] = bg
+                cells_expanded += 1
+        expanded += 1
         x = int(uc % wpu)
         y = int(uc // wpu)
         for k in range(8):
@@ -270,6 +436,11 @@ def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, 
             if (k & 1) == 1 and not corner_cut:
                 if free[_U(c + offs[k - 1])] == 0 or free[_U(c + offs[(k + 1) & 7])] == 0:
                     continue
+            if kin:
+                utc = _U(tc)
+                if (cstamp[utc] == gen and (int(amask[k]) & (255 - int(cmask[utc]))) == 0
+                        and cg[utc] <= bg + cost[k]):
+                    continue  # dominated before it is even pushed
             t = (tc << sh) | (k & kmask)
             ut = _U(t)
             ng = bg + cost[k]
@@ -308,9 +479,11 @@ def astar_bucket(free, wp, start, goal, w, corner_cut, kin, allowed, start_dir, 
                 pp[_U(h0)] = t
             head[hb2] = t
             count += 1
+    if not kin:
+        cells_expanded = expanded
     if end < 0:
-        return False, expanded, np.empty((0, 2), dtype=np.int64)
-    return True, expanded, _walk_back(par, end, offs, wp, sh)
+        return False, expanded, cells_expanded, np.empty((0, 2), dtype=np.int64)
+    return True, expanded, cells_expanded, _walk_back(par, end, offs, wp, sh)
 
 
 # ----------------------------------------------------------------------------- binary heap
@@ -363,8 +536,8 @@ def _sift_down(hs, hf, hg, pos, n, i):
 
 
 @numba.njit(cache=True, nogil=True)
-def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, allowed, start_dir,
-               stamp, g, pos, par, gen):
+def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, allowed, amask,
+               start_dir, stamp, g, pos, par, cstamp, cmask, cg, gen):
     """A* with a binary heap (any weight, optional per-node adaptive factor).
 
     Arguments as :func:`astar_bucket`, plus ``node_adaptive`` (multiply the weight by
@@ -398,6 +571,7 @@ def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, all
     pos[u0] = 0
     n = 1
     expanded = 0
+    cells_expanded = 0
     end = -1
     wpu = _U(wp)
     while n > 0:
@@ -410,15 +584,30 @@ def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, all
             hg[0] = hg[n]
             _sift_down(hs, hf, hg, pos, n, 0)
         us = _U(s)
-        stamp[us] = sc
         c = s >> sh
         if c == goal:
+            stamp[us] = sc
             end = s
             break
-        expanded += 1
+        stamp[us] = sc
         din = s & 7
         any_turn = (not kin) or (s == s0 and start_dir < 0)
         uc = _U(c)
+        if kin:
+            am = 255 if any_turn else int(amask[din])
+            if cstamp[uc] == gen:
+                cm = int(cmask[uc])
+                if (am & (255 - cm)) == 0 and cg[uc] <= gs:
+                    continue  # dominated: states of this cell already expanded cover it
+                cmask[uc] = cm | am
+                if gs > cg[uc]:
+                    cg[uc] = gs
+            else:
+                cstamp[uc] = gen
+                cmask[uc] = am
+                cg[uc] = gs
+                cells_expanded += 1
+        expanded += 1
         x = int(uc % wpu)
         y = int(uc // wpu)
         for k in range(8):
@@ -430,6 +619,11 @@ def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, all
             if (k & 1) == 1 and not corner_cut:
                 if free[_U(c + offs[k - 1])] == 0 or free[_U(c + offs[(k + 1) & 7])] == 0:
                     continue
+            if kin:
+                utc = _U(tc)
+                if (cstamp[utc] == gen and (int(amask[k]) & (255 - int(cmask[utc]))) == 0
+                        and cg[utc] <= gs + cost[k]):
+                    continue  # dominated before it is even pushed
             t = (tc << sh) | (k & kmask)
             ut = _U(t)
             ng = gs + cost[k]
@@ -462,9 +656,11 @@ def astar_heap(free, wp, start, goal, w, node_adaptive, ii, corner_cut, kin, all
                 hg[n] = ng
                 n += 1
                 _sift_up(hs, hf, hg, pos, n - 1)
+    if not kin:
+        cells_expanded = expanded
     if end < 0:
-        return False, expanded, np.empty((0, 2), dtype=np.int64)
-    return True, expanded, _walk_back(par, end, offs, wp, sh)
+        return False, expanded, cells_expanded, np.empty((0, 2), dtype=np.int64)
+    return True, expanded, cells_expanded, _walk_back(par, end, offs, wp, sh)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -482,51 +678,55 @@ def _closed_mask(stamp, gen, ncells, per_cell, wp, h, w):
 class Workspace:
     """Per-thread search buffers, reused across queries through a generation stamp.
 
-    ``stamp`` int32, ``g`` float64, ``pos`` int32 (heap slot / bucket ``next``), ``par`` int8 are
-    always needed; ``pf`` float64 and ``pp`` int32 only by the bucket queue.
+    Per state: ``stamp`` int32, ``g`` float64, ``pos`` int32 (heap slot / bucket ``next``),
+    ``par`` int8, and for the bucket queue ``pf`` float64 and ``pp`` int32. Per cell, with headings
+    only: ``cstamp`` int32, ``cmask`` uint8, ``cg`` float64 (the dominance record). The generation
+    only grows (a reset would make old stamps match again), so arrays can be replaced one by one.
     """
 
-    _INT = ("stamp", "pos", "pp")
+    _DTYPES = {"stamp": np.int32, "cstamp": np.int32, "pos": np.int32, "pp": np.int32,
+               "par": np.int8, "cmask": np.uint8, "g": np.float64, "pf": np.float64,
+               "cg": np.float64}
+    _STAMPS = ("stamp", "cstamp")
 
     def __init__(self):
-        self.size = 0
         self.gen = 0
         self.arrays: dict[str, np.ndarray] = {}
 
-    def acquire(self, n_states: int, names: tuple[str, ...]):
-        """Arrays ``names`` with >= ``n_states`` entries and this query's generation."""
-        if n_states > CACHE_MAX_STATES:
-            out = {k: self._new(k, n_states) for k in names}
-            return out, 1
-        if n_states > self.size:
-            self.size = min(max(n_states, 2 * self.size), CACHE_MAX_STATES)
-            self.arrays = {}
-            self.gen = 0
-        for k in names:
-            if k not in self.arrays:
-                self.arrays[k] = self._new(k, self.size)
-                if k == "stamp":
-                    self.gen = 0
+    def begin(self) -> int:
+        """A new query's generation (>= 1)."""
         self.gen += 1
         if self.gen >= 2**30 - 1:
-            self.arrays["stamp"][:] = 0
+            for k in self._STAMPS:
+                if k in self.arrays:
+                    self.arrays[k][:] = 0
             self.gen = 1
-        return self.arrays, self.gen
+        return self.gen
 
-    @staticmethod
-    def _new(name: str, n: int) -> np.ndarray:
-        if name == "stamp":
-            return np.zeros(n, np.int32)
-        if name == "par":
-            return np.empty(n, np.int8)
-        return np.empty(n, np.int32 if name in Workspace._INT else np.float64)
+    def get(self, name: str, n: int) -> np.ndarray:
+        """Array ``name`` with at least ``n`` entries (stamps zero where never used)."""
+        a = self.arrays.get(name)
+        if a is not None and a.shape[0] >= n:
+            return a
+        dtype = self._DTYPES[name]
+        if n > CACHE_MAX_STATES:
+            # Too big to keep: fresh and zeroed (calloc'd pages are paid only where touched).
+            return np.zeros(n, dtype) if name in self._STAMPS else np.empty(n, dtype)
+        size = min(max(n, 2 * (0 if a is None else a.shape[0])), CACHE_MAX_STATES)
+        a = np.zeros(size, dtype) if name in self._STAMPS else np.empty(size, dtype)
+        self.arrays[name] = a
+        return a
 
 
 _local = threading.local()
 _padded_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _padded_lock = threading.Lock()
 _NO_TURNS = np.ones((8, 8), dtype=np.uint8)
+_NO_MASK = np.full(8, 255, dtype=np.uint8)
 _EMPTY_II = np.zeros((1, 1), dtype=np.int64)
+_DUMMY_I32 = np.zeros(1, dtype=np.int32)
+_DUMMY_U8 = np.zeros(1, dtype=np.uint8)
+_DUMMY_F64 = np.zeros(1)
 
 
 def workspace() -> Workspace:
@@ -570,7 +770,8 @@ def search(grid, start, goal, *, corner_cutting: bool, weight: float, node_adapt
         queue: ``"auto"`` (bucket queue when the heuristic is consistent, else heap), ``"heap"``
             or ``"bucket"`` (tests use these to check both against the same reference).
     Returns:
-        ``(found, expanded, cells (N, 2) int64, expanded_mask or None)``.
+        ``(found, expanded, expanded_cells, cells (N, 2) int64, expanded_mask or None)``:
+        states expanded, distinct grid cells among them (equal without headings), the path.
     """
     free = padded_free(grid)
     wp = grid.width + 2
@@ -588,22 +789,31 @@ def search(grid, start, goal, *, corner_cutting: bool, weight: float, node_adapt
             raise ValueError("the bucket queue needs 0 <= weight <= 1 and no per-node factor")
     else:
         raise ValueError(f"queue must be 'auto', 'heap' or 'bucket', got {queue!r}")
-    names = ("stamp", "g", "pos", "par") + (("pf", "pp") if bucket else ())
-    arr, gen = workspace().acquire(per_cell * ncells, names)
-    if bucket:
-        found, expanded, path = astar_bucket(free, wp, sp, gp, float(weight),
-                                             bool(corner_cutting), kin, allowed, int(start_dir),
-                                             arr["stamp"], arr["g"], arr["pf"], arr["pos"],
-                                             arr["pp"], arr["par"], gen)
+    ws = workspace()
+    gen = ws.begin()
+    n = per_cell * ncells
+    stamp, g, pos, par = (ws.get(k, n) for k in ("stamp", "g", "pos", "par"))
+    if kin:
+        amask = turn_masks(allowed)
+        cstamp, cmask, cg = ws.get("cstamp", ncells), ws.get("cmask", ncells), ws.get("cg", ncells)
+    else:
+        amask, cstamp, cmask, cg = _NO_MASK, _DUMMY_I32, _DUMMY_U8, _DUMMY_F64
+    if bucket and not kin:
+        out = astar_bucket_cells(free, wp, sp, gp, float(weight), bool(corner_cutting), stamp, g,
+                                 ws.get("pf", n), pos, ws.get("pp", n), par, gen)
+    elif bucket:
+        out = astar_bucket(free, wp, sp, gp, float(weight), bool(corner_cutting), kin, allowed,
+                           amask, int(start_dir), stamp, g, ws.get("pf", n), pos, ws.get("pp", n),
+                           par, cstamp, cmask, cg, gen)
     else:
         ii = grid.integral_image if node_adaptive else _EMPTY_II
-        found, expanded, path = astar_heap(free, wp, sp, gp, float(weight), bool(node_adaptive),
-                                           ii, bool(corner_cutting), kin, allowed,
-                                           int(start_dir), arr["stamp"], arr["g"], arr["pos"],
-                                           arr["par"], gen)
+        out = astar_heap(free, wp, sp, gp, float(weight), bool(node_adaptive), ii,
+                         bool(corner_cutting), kin, allowed, amask, int(start_dir), stamp, g, pos,
+                         par, cstamp, cmask, cg, gen)
+    found, expanded, cells_expanded, path = out
     mask = None
     if record_expanded:
-        mask = _closed_mask(arr["stamp"], gen, ncells, per_cell, wp, grid.height, grid.width)
+        mask = _closed_mask(stamp, gen, ncells, per_cell, wp, grid.height, grid.width)
         if found:  # the goal is popped (closed) but not expanded
             mask[int(goal[1]), int(goal[0])] = False
-    return bool(found), int(expanded), path, mask
+    return bool(found), int(expanded), int(cells_expanded), path, mask

@@ -62,7 +62,7 @@ def heading_changes(points) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _stats(p, eps):
+def polyline_stats(p, eps):
     """(length, turns, sum |heading change| rad) of a polyline, repeated vertices skipped."""
     n = p.shape[0]
     length = 0.0
@@ -92,7 +92,7 @@ def _stats(p, eps):
 def path_metrics(grid, points) -> PathMetrics:
     """Length, turns, cumulative turn angle and min clearance of a polyline on ``grid``."""
     p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-    length, turns, total = _stats(p, TURN_EPS)
+    length, turns, total = polyline_stats(p, TURN_EPS)
     return PathMetrics(length=float(length), turns=int(turns),
                        turn_angle_deg=float(math.degrees(total)),
                        min_clearance=polyline_clearance(grid, p) if len(p) else math.nan)
@@ -108,7 +108,7 @@ def _cells_length(c):
 
 
 def cells_length(cells, resolution: float = 1.0) -> float:
-    """Exact length (m) of an 8-connected cell path: straight steps ``res``, diagonal ``sqrt2 res``."""
+    """Exact length (m) of an 8-connected cell path: straight steps res, diagonal sqrt2 res."""
     c = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
     if len(c) < 2:
         return 0.0

@@ -14,20 +14,20 @@ import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from jaxnav.astar import kernel
 from jaxnav.astar.config import AStarConfig
-from jaxnav.astar.metrics import cells_length, path_metrics
-from jaxnav.astar.smoothing import key_nodes_of_cells, smooth_path
+from jaxnav.astar.metrics import TURN_EPS, polyline_stats
+from jaxnav.astar.smoothing import smooth_path, turning_points
 from jaxnav.errors import ConfigError, PlanningError
+from jaxnav.geometry import polyline_clearance_kernel
 
 
-@dataclass(frozen=True, eq=False)
-class PlanResult:
-    """One planning query's outcome.
+class PlanResult(NamedTuple):
+    """One planning query's outcome (immutable).
 
     The final path is the key-node polyline: with smoothing, the smoothed skeleton; without, the
     ends and turning points of the raw cell path (the same polyline as the raw path). ``length``,
@@ -35,7 +35,7 @@ class PlanResult:
 
     When the goal is unreachable: ``found=False``, ``cells`` and ``key_nodes`` are empty ``(0, 2)``,
     ``length = raw_length = inf``, ``turns = 0``, ``turn_angle_deg = 0.0``, ``min_clearance = nan``;
-    ``expanded`` and ``plan_time_s`` are still reported.
+    ``expanded``, ``expanded_cells`` and ``plan_time_s`` are still reported.
     """
 
     found: bool
@@ -43,28 +43,30 @@ class PlanResult:
     key_nodes: np.ndarray  # shape=(M, 2), float64, metres, start centre first, goal centre last
     length: float  # m, key-node polyline
     raw_length: float  # m, raw cell path
-    expanded: int  # states popped and expanded by the search
+    expanded: int  # search states popped and expanded (the goal is popped, not expanded)
     turns: int  # vertices of the final path with heading change > 1e-6 rad
     turn_angle_deg: float  # degrees, sum of |heading change| over the final path
     min_clearance: float  # m, final path to the nearest blocked cell square (outside = blocked)
     plan_time_s: float  # s, wall time of search + smoothing
     config: AStarConfig
+    expanded_cells: int = 0  # distinct grid cells expanded (= expanded without headings); the
+    #                          paper's "search space" (Fig. 6 grey cells)
     expanded_mask: np.ndarray | None = None  # shape=(H, W), bool, [y, x]; with record_expanded
 
     def summary(self) -> dict:
         """Scalars as a plain dict (JSON-able; inf/nan left as floats)."""
         return {"found": self.found, "length": self.length, "raw_length": self.raw_length,
-                "expanded": self.expanded, "turns": self.turns,
-                "turn_angle_deg": self.turn_angle_deg, "min_clearance": self.min_clearance,
-                "plan_time_s": self.plan_time_s, "key_nodes": len(self.key_nodes),
-                "cells": len(self.cells)}
+                "expanded": self.expanded, "expanded_cells": self.expanded_cells,
+                "turns": self.turns, "turn_angle_deg": self.turn_angle_deg,
+                "min_clearance": self.min_clearance, "plan_time_s": self.plan_time_s,
+                "key_nodes": len(self.key_nodes), "cells": len(self.cells)}
 
 
 # ----------------------------------------------------------------------------- validation
 def _cell(grid, value, name: str) -> tuple[int, int]:
-    if (isinstance(value, (tuple, list)) and len(value) == 2
-            and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in value)):
-        x, y = int(value[0]), int(value[1])  # fast path for the common case
+    if (type(value) in (tuple, list) and len(value) == 2 and type(value[0]) is int
+            and type(value[1]) is int):
+        x, y = value  # fast path for the common case
     else:
         arr = _cell_array(value, name)
         x, y = int(arr[0]), int(arr[1])
@@ -129,23 +131,24 @@ def _plan_checked(grid, start, goal, config: AStarConfig, start_dir: int,
     r = config.turn_radius_for(res)
     allowed = None if r is None else kernel.turn_allowed_table(r / res)
     t0 = time.perf_counter()
-    found, expanded, cells, mask = kernel.search(
+    found, expanded, expanded_cells, cells, mask = kernel.search(
         grid, start, goal, corner_cutting=config.corner_cutting, weight=weight,
         node_adaptive=node_adaptive, turn_allowed=allowed, start_dir=start_dir,
         record_expanded=record_expanded)
     if not found:
         elapsed = time.perf_counter() - t0
-        empty = np.zeros((0, 2))
-        return PlanResult(False, np.zeros((0, 2), dtype=np.int64), empty, math.inf, math.inf,
-                          expanded, 0, 0.0, math.nan, elapsed, config, mask)
-    if config.smoothing:
-        key = smooth_path(grid, cells, config.safety_distance_for(res))
-    else:
-        key = key_nodes_of_cells(grid, cells)
+        return PlanResult(False, np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), math.inf,
+                          math.inf, expanded, 0, 0.0, math.nan, elapsed, config, expanded_cells,
+                          mask)
+    turning, raw_length = turning_points(cells, res)
+    key = smooth_path(grid, cells, config.safety_distance_for(res)) if config.smoothing \
+        else turning
     elapsed = time.perf_counter() - t0
-    m = path_metrics(grid, key)
-    return PlanResult(True, cells, key, m.length, cells_length(cells, res), expanded, m.turns,
-                      m.turn_angle_deg, m.min_clearance, elapsed, config, mask)
+    length, turns, angle = polyline_stats(key, TURN_EPS)
+    clearance = polyline_clearance_kernel(grid.occupancy, res, key)
+    return PlanResult(True, cells, key, float(length), float(raw_length), expanded, int(turns),
+                      math.degrees(angle), float(clearance), elapsed, config, expanded_cells,
+                      mask)
 
 
 def plan(grid, start, goal, config: AStarConfig | None = None, *, start_heading=None,

@@ -4,8 +4,8 @@ The raw A* path visits cell centres. Smoothing removes intermediate nodes where 
 segment between two path nodes is shorter than the path between them (always true unless they are
 collinear) and *safe*: every blocked cell centre (the ring just outside the map included) is
 farther than the safety distance ``D`` from the segment, by the true point-to-segment distance
-(:func:`jaxnav.geometry.segment_clear`; eq. 6-8 as printed measure to the infinite line and divide by
-zero on vertical segments).
+(:func:`jaxnav.geometry.segment_clear`; eq. 6-8 as printed measure to the infinite line and divide
+by zero on vertical segments).
 
 "Bidirectional" (the paper's word) is implemented as two greedy line-of-sight passes:
 
@@ -82,8 +82,12 @@ def drop_collinear(points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return p[_collinear_keep(p, float(tol))]
 
 
-def _length(p: np.ndarray) -> float:
-    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+@numba.njit(cache=True, nogil=True)
+def _length(p):
+    total = 0.0
+    for i in range(p.shape[0] - 1):
+        total += math.hypot(p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1])
+    return total
 
 
 def smooth_path(grid, cells, safety_distance: float) -> np.ndarray:
@@ -103,10 +107,10 @@ def smooth_path(grid, cells, safety_distance: float) -> np.ndarray:
     d = float(safety_distance)
 
     def forward(p):
-        return p[greedy_line_of_sight(occ, res, np.ascontiguousarray(p), d)]
+        return p[greedy_line_of_sight(occ, res, p, d)]
 
     def backward(p):
-        return forward(p[::-1])[::-1]
+        return np.ascontiguousarray(forward(np.ascontiguousarray(p[::-1]))[::-1])
 
     f = forward(pts)
     b = backward(pts)
@@ -115,7 +119,44 @@ def smooth_path(grid, cells, safety_distance: float) -> np.ndarray:
     return drop_collinear(candidates[best])
 
 
+@numba.njit(cache=True, nogil=True)
+def turning_points(cells, res):
+    """Ends and turning points of an 8-connected cell path ``(N, 2)`` int64, as cell centres in
+    metres ``(M, 2)``, and the path's exact length (m). Repeated cells are skipped."""
+    n = cells.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    m = 0
+    length = 0.0
+    if n == 0:
+        return np.empty((0, 2)), 0.0
+    keep[0] = 0
+    m = 1
+    pdx = 0
+    pdy = 0
+    last = 0
+    for i in range(1, n):
+        dx = cells[i, 0] - cells[last, 0]
+        dy = cells[i, 1] - cells[last, 1]
+        if dx == 0 and dy == 0:
+            continue
+        length += math.sqrt(2.0) if (dx != 0 and dy != 0) else 1.0
+        if last > 0 and (dx != pdx or dy != pdy):
+            keep[m] = last
+            m += 1
+        pdx = dx
+        pdy = dy
+        last = i
+    if last > 0:
+        keep[m] = last
+        m += 1
+    out = np.empty((m, 2))
+    for j in range(m):
+        out[j, 0] = (cells[keep[j], 0] + 0.5) * res
+        out[j, 1] = (cells[keep[j], 1] + 0.5) * res
+    return out, length * res
+
+
 def key_nodes_of_cells(grid, cells) -> np.ndarray:
     """Key nodes of an unsmoothed path: its ends and turning points, ``(M, 2)`` metres."""
-    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    return drop_collinear(grid.cell_to_world(cells))
+    cells = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    return turning_points(cells, float(grid.resolution))[0]
