@@ -36,3 +36,20 @@ def test_ray_equals_local(tmp_path, local_ray):
     assert remote.best == local.best
     # the driver's instance is still up: run_sweep does not stop a Ray it did not start
     assert ray.is_initialized()
+
+
+def test_ray_equals_local_on_the_simulator(tmp_path, local_ray):
+    """Ray workers run the real simulator (each compiles once) and give the local rows."""
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    (tmp_path / "scn").mkdir()
+    for i, s in enumerate(room_scenarios(4, 5, time_limit=8.0)[0]):
+        save_scenario(s, tmp_path / "scn" / f"room{i}.json")
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('[scenarios]\nfiles = "scn/*.json"\n'
+                   '[planner]\nastar_safety_distance = "robot"\n'
+                   '[search]\n[search.space]\ngamma = [0.1, 0.3]\n[run]\nchunk_episodes = 4\n')
+    run_sweep(cfg, tmp_path / "local", quiet=True, plots=False)
+    run_sweep(cfg, tmp_path / "ray", backend="ray", quiet=True, plots=False)
+    pd.testing.assert_frame_equal(load_results(tmp_path / "ray"),
+                                  load_results(tmp_path / "local"))

@@ -201,3 +201,14 @@ def test_barn_sweep_runs(bench, tmp_path):
     assert list(df["scenario"]) == ["barn-000", "barn-001"]
     assert set(df["reason"]) <= {"goal", "collision", "timeout", "no_path"}
     assert (df["seed"] == -1).all()
+
+
+@pytest.mark.parametrize("options,field", [({"size_m": [2.0, 2.0]}, "scenarios.options.size_m"),
+                                           ({"no_such_option": 1}, "scenarios.options")])
+def test_bad_generator_option_writes_nothing(tmp_path, options, field):
+    cfg = {"scenarios": {"generator": "warehouse", "count": 2, "seed": 0, "options": options},
+           "search": {"space": {"alpha": [0.05]}}}
+    with pytest.raises(ConfigError) as e:
+        run_sweep(cfg, tmp_path / "o", quiet=True)
+    assert e.value.field.startswith(field)
+    assert not (tmp_path / "o").exists()

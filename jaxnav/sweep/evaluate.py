@@ -111,11 +111,21 @@ def load_scenarios(cfg) -> tuple[list, np.ndarray]:
         return scenarios, np.full(len(scenarios), -1, np.int64)
     if sc.generator == "barn":
         return barn_scenarios(sc.count, sc.data_dir), np.full(sc.count, -1, np.int64)
+    import inspect
+
+    from jaxnav import maps
     from jaxnav.sim.generator import generate_scenarios
+    own = set(inspect.signature(generate_scenarios).parameters)
+    map_fn = maps.warehouse if sc.generator == "warehouse" else maps.uniform
+    allowed = (own | set(inspect.signature(map_fn).parameters)) - {"kind", "count", "seed",
+                                                                    "map_params"}
+    for k in dict(sc.options):
+        if k not in allowed:
+            raise ConfigError(f"unknown option of the {sc.generator} generator (known: "
+                              f"{', '.join(sorted(allowed))})", file=cfg.source,
+                              field=f"scenarios.options.{k}")
     try:
         scenarios = generate_scenarios(sc.generator, sc.count, sc.seed, **dict(sc.options))
-    except TypeError as e:  # an unknown generator option
-        raise ConfigError(str(e), file=cfg.source, field="scenarios.options") from None
     except ConfigError as e:
         raise ConfigError(e.problem, file=cfg.source,
                           field=f"scenarios.options.{e.field}" if e.field else
