@@ -1,0 +1,69 @@
+"""Episode simulator: scenarios, dynamic obstacles, the episode scan and its metrics.
+
+``simulate`` (CPU planning + one batched JAX call) is the entry point; the pieces below it are
+public so that sweeps can batch once and vmap over parameter sets (``simulate_sweep``).
+"""
+
+from jaxnav.sim.api import (
+                            GlobalPlan,
+                            Pipeline,
+                            as_params,
+                            get_pipeline,
+                            pipelines,
+                            register_pipeline,
+                            simulate,
+)
+from jaxnav.sim.clearance import exact_static_distance, row_blocked_neighbours
+from jaxnav.sim.episode import (
+                            REASONS,
+                            TRAJECTORY_COLUMNS,
+                            EpisodeBatch,
+                            EpisodeOutput,
+                            SimCarry,
+                            SimOptions,
+                            batch_scenarios,
+                            batch_shapes,
+                            init_carry,
+                            robot_config,
+                            route_nodes,
+                            run_chunked,
+                            run_episode,
+                            run_episode_jit,
+                            sim_step,
+                            simulate_batch,
+                            simulate_batch_jit,
+                            simulate_sweep,
+                            simulate_sweep_jit,
+                            steps_for,
+)
+from jaxnav.sim.generator import generate_scenarios, write_scenarios
+from jaxnav.sim.obstacles import (
+                            ObstacleTracks,
+                            obstacle_positions,
+                            obstacle_velocities,
+                            obstacles_present,
+                            sense,
+                            tracks_from_specs,
+)
+from jaxnav.sim.scenario import (
+                            FORMAT,
+                            OBSTACLE_KINDS,
+                            ObstacleSpec,
+                            Scenario,
+                            load_scenario,
+                            save_scenario,
+                            scenario_from_dict,
+                            scenario_to_dict,
+)
+
+__all__ = [
+    "FORMAT", "OBSTACLE_KINDS", "REASONS", "TRAJECTORY_COLUMNS", "EpisodeBatch", "EpisodeOutput",
+    "GlobalPlan", "ObstacleSpec", "ObstacleTracks", "Pipeline", "Scenario", "SimCarry",
+    "SimOptions", "as_params", "batch_scenarios", "batch_shapes", "exact_static_distance",
+    "generate_scenarios", "get_pipeline", "init_carry", "load_scenario", "obstacle_positions",
+    "obstacle_velocities", "obstacles_present", "pipelines", "register_pipeline", "robot_config",
+    "route_nodes", "row_blocked_neighbours", "run_chunked", "run_episode", "run_episode_jit",
+    "save_scenario", "scenario_from_dict", "scenario_to_dict", "sense", "sim_step", "simulate",
+    "simulate_batch", "simulate_batch_jit", "simulate_sweep", "simulate_sweep_jit", "steps_for",
+    "tracks_from_specs", "write_scenarios",
+]

@@ -1,0 +1,531 @@
+"""The episode simulator: a ``lax.scan`` over control steps, for one episode; vmap outside.
+
+One control step (period ``config.dt``), in order:
+
+1. **key node**: advance the key-node index while the robot is within ``params.key_node_switch``
+   of the current key node, or past it (its projection on the segment leading to the node lies
+   beyond the node); never beyond the last node, the goal. Up to
+   ``SimOptions.key_node_advances`` nodes per step.
+2. **sense**: the obstacles present and within ``config.sensor_range`` (:func:`sense`).
+3. **decide**: ``dwa_step(params, config, state, key_node, goal, world, obstacles)``.
+4. **move**: ``jaxnav.dwa.integrate`` (the exact unicycle arc) under the chosen ``(v, omega)``;
+   the chosen control becomes the robot's velocity (the DWA picks it inside the dynamic window).
+5. **check**, at the new time ``t + dt``: the exact clearance of the robot disc to the blocked
+   cell squares (outside the map counts as blocked; :mod:`jaxnav.sim.clearance`) and to every
+   obstacle disc present; contact (clearance < 0) ends the episode as ``collision``; being
+   within the goal tolerance of the goal ends it as ``goal`` (a step that does both is a
+   collision); reaching the time limit ends it as ``timeout``.
+
+After the end the state is frozen (done-masking), so the trajectory and the metrics stop there.
+Checks happen at the control instants (the trajectory samples), as an outside checker sees them.
+
+**Stuck**: progress is the remaining route length (distance to the current key node plus the
+rest of the key-node polyline); when it has not dropped by ``SimOptions.stuck_progress_m`` for
+``SimOptions.stuck_window_s`` seconds at the time the episode times out, the episode is ``stuck``.
+The reason stays ``timeout``; ``stuck`` is reported beside it, never as a collision.
+
+**Trajectory** rows ``(t, x, y, theta, v, omega)``, row ``k`` at ``t = k dt``: the pose at that
+instant and the velocity the robot has then, i.e. the control applied over ``[t - dt, t]`` (row 0
+has velocity 0). So ``pose[k+1] = integrate(pose[k], v[k+1], omega[k+1], dt)``.
+
+Shapes are fixed by the batch (``EpisodeBatch``), the static ``DWAConfig`` and ``max_steps``, so
+each compiles once. The library never jits; :data:`simulate_batch_jit` and friends are the
+jitted outermost boundaries; :func:`run_chunked` feeds them fixed-size chunks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav.dwa.types import DWAConfig, DWAParams, RobotState, StaticWorld
+from jaxnav.errors import ConfigError
+from jaxnav.sim.clearance import exact_static_distance, obstacle_gaps, row_blocked_neighbours
+from jaxnav.sim.obstacles import (
+    ObstacleTracks,
+    obstacle_positions,
+    obstacles_present,
+    sense,
+    tracks_from_specs,
+)
+from jaxnav.sim.scenario import Scenario
+
+#: Reason codes, in order. ``no_path`` never comes out of the simulator (the planner decides it).
+REASONS = ("running", "goal", "collision", "timeout", "no_path")
+RUNNING, GOAL, COLLISION, TIMEOUT, NO_PATH = range(5)
+
+#: Columns of a trajectory row.
+TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "v", "omega")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Static simulator options (hashable; pass as a static argument)."""
+
+    stuck_window_s: float = 10.0  # s without progress that makes a timed-out episode "stuck"
+    stuck_progress_m: float = 0.1  # m of remaining-route decrease that counts as progress
+    key_node_advances: int = 2  # key nodes the index may advance per control step
+    early_exit: bool = False  # scan in blocks inside a while_loop; stop when done (not reverse-
+    # differentiable: keep False for gradients through run_episode)
+    block_steps: int = 50  # control steps per block when early_exit
+    controller: Callable | None = None  # same signature as jaxnav.dwa.dwa_step; None = dwa_step
+
+    def __post_init__(self):
+        for name in ("stuck_window_s", "stuck_progress_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ConfigError(f"must be a finite number >= 0, got {v!r}", field=name)
+        for name in ("key_node_advances", "block_steps"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"must be a positive integer, got {v!r}", field=name)
+
+
+class EpisodeBatch(NamedTuple):
+    """Everything an episode needs, as padded arrays. Batched: a leading axis E on every leaf;
+    :func:`run_episode` takes one episode (``batch.episode(i)``, no leading axis)."""
+
+    world: StaticWorld  # the DWA's map view: distance_field (E, Hw, Ww), occupancy, integral...
+    blocked_left: jax.Array  # shape=(E, H, W), int16: nearest blocked column <= x in row (-1 out)
+    blocked_right: jax.Array  # shape=(E, H, W), int16: nearest blocked column >= x (W = out)
+    resolution: jax.Array  # shape=(E,), float32, m per cell of blocked_left/right
+    start: jax.Array  # shape=(E, 3), float32: x m, y m, theta rad
+    goal: jax.Array  # shape=(E, 2), float32, m
+    key_nodes: jax.Array  # shape=(E, M, 2), float32, m: route to follow, last real node = goal;
+    # padded with the goal
+    n_key_nodes: jax.Array  # shape=(E,), int32, >= 1
+    key_mask: jax.Array  # shape=(E, M), bool: real route nodes
+    tracks: ObstacleTracks  # (E, K) obstacle motion laws
+    time_limit: jax.Array  # shape=(E,), float32, s
+    step_limit: jax.Array  # shape=(E,), int32: control steps until the time limit
+    robot_radius: jax.Array  # shape=(E,), float32, m
+    goal_tolerance: jax.Array  # shape=(E,), float32, m; <= 0: use params.goal_tolerance
+
+    @property
+    def size(self) -> int:
+        """Number of episodes E (batched) ."""
+        return int(self.start.shape[0])
+
+    def episode(self, i: int) -> EpisodeBatch:
+        """Episode ``i`` without the leading axis."""
+        return jax.tree.map(lambda x: x[i], self)
+
+    def take(self, idx) -> EpisodeBatch:
+        """The episodes at indices ``idx`` (host-side NumPy gather)."""
+        idx = np.asarray(idx)
+        return jax.tree.map(lambda x: np.asarray(x)[idx], self)
+
+
+class SimCarry(NamedTuple):
+    """Scan state of one episode."""
+
+    k: jax.Array  # shape=(), int32: control steps taken
+    robot: RobotState  # pose (3,), velocity (2,)
+    key_index: jax.Array  # shape=(), int32: current key node
+    done: jax.Array  # shape=(), bool
+    reason: jax.Array  # shape=(), int32, REASONS code
+    path_length: jax.Array  # shape=(), m: sum of chord lengths between samples
+    min_static: jax.Array  # shape=(), m: min disc clearance to blocked squares / outside
+    min_obstacle: jax.Array  # shape=(), m: min disc clearance to obstacle discs (inf if none)
+    cum_domega: jax.Array  # shape=(), rad/s: sum |omega_k - omega_{k-1}|
+    cum_dheading: jax.Array  # shape=(), rad: sum |omega_k| dt (heading change per step)
+    recovering_steps: jax.Array  # shape=(), int32
+    best_remaining: jax.Array  # shape=(), m: smallest remaining route length so far
+    last_progress_t: jax.Array  # shape=(), s: when best_remaining last dropped by the threshold
+    max_stall: jax.Array  # shape=(), s: longest stretch without progress
+
+
+class EpisodeOutput(NamedTuple):
+    """Per-episode results (batched: leading axes as the inputs')."""
+
+    success: jax.Array  # shape=(), bool: reached the goal without contact
+    collision: jax.Array  # shape=(), bool
+    reason: jax.Array  # shape=(), int32, REASONS code (goal|collision|timeout)
+    travel_time: jax.Array  # shape=(), s: steps * dt
+    path_length: jax.Array  # shape=(), m travelled (chords between samples)
+    min_clearance: jax.Array  # shape=(), m: min of min_static_clearance, min_obstacle_clearance
+    min_static_clearance: jax.Array  # shape=(), m
+    min_obstacle_clearance: jax.Array  # shape=(), m, inf when no obstacle was ever present
+    steps: jax.Array  # shape=(), int32: control steps taken
+    cumulative_abs_domega: jax.Array  # shape=(), rad/s
+    cumulative_abs_dheading: jax.Array  # shape=(), rad
+    stuck: jax.Array  # shape=(), bool: timed out with no progress over the stuck window
+    max_stall_s: jax.Array  # shape=(), s
+    recovering_steps: jax.Array  # shape=(), int32
+    final_goal_distance: jax.Array  # shape=(), m
+    truncated: jax.Array  # shape=(), bool: max_steps ran out before the time limit
+    trajectory: jax.Array | None  # shape=(max_steps+1, 6), float32: t, x, y, theta, v, omega
+    trajectory_valid: jax.Array | None  # shape=(max_steps+1,), bool: rows 0..steps
+
+
+# ------------------------------------------------------------------------------- batching
+def robot_config(config: DWAConfig, robot: dict) -> DWAConfig:
+    """``config`` with a scenario's ``robot`` overrides (radius -> robot_radius, limits)."""
+    changes = {("robot_radius" if k == "radius" else k): float(v) for k, v in robot.items()}
+    return dataclasses.replace(config, **changes) if changes else config
+
+
+def auto_subdivide(resolution: float, target: float = 0.25) -> int:
+    """Subdivision of the DWA's distance field: sub-cells of at most ``target`` m, an odd count
+    (1, 3, 5...) so that every map cell's centre is a sub-cell centre.
+
+    Why odd: the DWA's static clearance is a lower bound, exact at (sub-)cell centres and up to
+    ``sub_res / sqrt(2)`` low elsewhere. A robot following a route through cell centres of a
+    coarse map (the paper's 1 m cells, a 0.3 m robot: 0.2 m of true clearance in a one-cell
+    passage) must not see contact there; with an even split the centre is a sub-cell corner and
+    the bound loses ``sub_res / sqrt(2)``.
+    """
+    k = max(1, math.ceil(resolution / target - 1e-9))
+    return k + 1 if k % 2 == 0 else k
+
+
+def route_nodes(key_nodes, grid, start, goal) -> np.ndarray:
+    """The route the robot follows: the planner's key nodes (metres) without a first node in the
+    start's cell, ending at the exact goal (replacing a last node in the goal's cell).
+
+    Returns ``(M, 2)`` float64, ``M >= 1``.
+    """
+    nodes = np.asarray(key_nodes if key_nodes is not None else np.zeros((0, 2)),
+                       dtype=np.float64).reshape(-1, 2)
+    start_cell = grid.world_to_cell(np.asarray(start[:2]))
+    goal_cell = grid.world_to_cell(np.asarray(goal))
+    if len(nodes) and np.array_equal(grid.world_to_cell(nodes[0]), start_cell):
+        nodes = nodes[1:]
+    if len(nodes) and np.array_equal(grid.world_to_cell(nodes[-1]), goal_cell):
+        nodes = nodes[:-1]
+    return np.concatenate([nodes, np.asarray(goal, np.float64).reshape(1, 2)])
+
+
+def batch_shapes(scenarios: Sequence[Scenario], key_nodes_list, *, subdivide=None,
+                 multiple: int = 1) -> dict:
+    """Common padded shapes for a set of scenarios: map ``(H, W)``, DWA world ``(Hw, Ww)``,
+    key nodes ``M``; rounded up to ``multiple`` so that nearby sizes share one compilation."""
+    def up(n):
+        return int(-(-n // multiple) * multiple)
+    hs = [s.grid.height for s in scenarios]
+    ws = [s.grid.width for s in scenarios]
+    subs = [subdivide or auto_subdivide(s.grid.resolution) for s in scenarios]
+    ms = [len(route_nodes(k, s.grid, s.start, s.goal)) for s, k in zip(scenarios, key_nodes_list)]
+    return {"map": (up(max(hs)), up(max(ws))),
+            "world": (up(max(h * k for h, k in zip(hs, subs))),
+                      up(max(w * k for w, k in zip(ws, subs)))),
+            "key_nodes": up(max(ms))}
+
+
+def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWAConfig, *,
+                    shapes: dict | None = None, subdivide: int | None = None) -> EpisodeBatch:
+    """Pad scenarios to common shapes and stack them into an :class:`EpisodeBatch` (NumPy leaves).
+
+    Args:
+        scenarios: E scenarios; every one's robot overrides must already be in ``config``
+            (:func:`robot_config`; :func:`jaxnav.sim.simulate` groups scenarios by it).
+        key_nodes_list: E arrays ``(M_i, 2)`` metres, the planner's key nodes from start to goal
+            (or None: head straight for the goal). See :func:`route_nodes`.
+        config: the DWA configuration; ``max_obstacles`` slots, ``robot_radius``, ``dt``.
+        shapes: from :func:`batch_shapes` (default: this batch's own), so that chunks of one
+            run share shapes and compile once.
+        subdivide: DWA distance-field subdivision per cell; None = :func:`auto_subdivide`.
+    Maps are padded below and to the right with blocked cells, like the outside of the map.
+    """
+    from jaxnav.dwa.world import static_world_from_grid
+    if len(scenarios) == 0:
+        raise ConfigError("need at least one scenario", field="scenarios")
+    if len(key_nodes_list) != len(scenarios):
+        raise ConfigError(f"{len(key_nodes_list)} key-node arrays for {len(scenarios)} scenarios",
+                          field="key_nodes_list")
+    shapes = shapes or batch_shapes(scenarios, key_nodes_list, subdivide=subdivide)
+    (h, w), world_shape, m = shapes["map"], shapes["world"], shapes["key_nodes"]
+    dt = config.dt
+    cache: dict = {}  # by grid identity: sweeps run many scenarios on one map
+    cols = {name: [] for name in EpisodeBatch._fields}
+    for s, kn in zip(scenarios, key_nodes_list):
+        if robot_config(config, s.robot) != config:
+            raise ConfigError(f"scenario {s.label!r} overrides the robot ({s.robot}); pass "
+                              "robot_config(config, scenario.robot)", field="robot")
+        key = id(s.grid)
+        if key not in cache:
+            g = s.grid
+            if g.height > h or g.width > w:
+                raise ConfigError(f"map {g.shape} exceeds the batch shape {(h, w)}", field="shapes")
+            sub = subdivide or auto_subdivide(g.resolution)
+            world = static_world_from_grid(g, world_shape, subdivide=sub)
+            occ = np.ones((h, w), bool)
+            occ[:g.height, :g.width] = g.occupancy
+            left, right = row_blocked_neighbours(occ)
+            cache[key] = (jax.tree.map(np.asarray, world), left, right)
+        world, left, right = cache[key]
+        route = route_nodes(kn, s.grid, s.start, s.goal)
+        if len(route) > m:
+            raise ConfigError(f"{len(route)} route nodes exceed the batch's {m}", field="shapes")
+        nodes = np.repeat(route[-1:], m, axis=0)
+        nodes[:len(route)] = route
+        cols["world"].append(world)
+        cols["blocked_left"].append(left)
+        cols["blocked_right"].append(right)
+        cols["resolution"].append(np.float32(s.grid.resolution))
+        cols["start"].append(np.asarray(s.start, np.float32))
+        cols["goal"].append(np.asarray(s.goal, np.float32))
+        cols["key_nodes"].append(nodes.astype(np.float32))
+        cols["n_key_nodes"].append(np.int32(len(route)))
+        cols["key_mask"].append(np.arange(m) < len(route))
+        cols["tracks"].append(tracks_from_specs(s.obstacles, config.max_obstacles))
+        cols["time_limit"].append(np.float32(s.time_limit))
+        cols["step_limit"].append(np.int32(math.ceil(s.time_limit / dt - 1e-6)))
+        cols["robot_radius"].append(np.float32(config.robot_radius))
+        cols["goal_tolerance"].append(np.float32(s.goal_tolerance or -1.0))
+    return EpisodeBatch(**{k: jax.tree.map(lambda *xs: np.stack(xs), *v) for k, v in cols.items()})
+
+
+def steps_for(scenarios: Sequence[Scenario], dt: float, multiple: int = 1) -> int:
+    """``max_steps`` covering every scenario's time limit, rounded up to ``multiple``."""
+    n = max(math.ceil(s.time_limit / dt - 1e-6) for s in scenarios)
+    return int(-(-n // multiple) * multiple)
+
+
+# ------------------------------------------------------------------------------- one episode
+def _norm(d):
+    """Euclidean norm of ``d`` (..., 2), exactly 0 at 0 with a finite gradient there."""
+    d2 = jnp.sum(d * d, axis=-1)
+    pos = d2 > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, d2, 1.0)), 0.0)
+
+
+def _route_suffix(nodes, n):
+    """Remaining route length from each node to the last real one, ``(M,)`` m."""
+    m = nodes.shape[0]
+    seg = _norm(nodes[1:] - nodes[:-1])
+    seg = jnp.where(jnp.arange(m - 1) < n - 1, seg, 0.0)
+    return jnp.concatenate([jnp.cumsum(seg[::-1])[::-1], jnp.zeros((1,), seg.dtype)])
+
+
+def _advance(key_index, xy, nodes, n, start_xy, switch):
+    """One key-node advance: within ``switch`` of the node, or past it; never beyond n - 1."""
+    node = nodes[key_index]
+    prev = jnp.where(key_index > 0, nodes[jnp.maximum(key_index - 1, 0)], start_xy)
+    close = jnp.sum((xy - node) ** 2) < switch * switch
+    past = jnp.dot(xy - node, node - prev) > 0.0
+    go = (key_index < n - 1) & (close | past)
+    return jnp.where(go, key_index + 1, key_index)
+
+
+def _clearances(xy, t, episode: EpisodeBatch):
+    """Disc clearance (m) to the static map and to the present obstacles at time ``t``."""
+    r = episode.robot_radius
+    static = exact_static_distance(xy, episode.blocked_left, episode.blocked_right,
+                                   episode.resolution) - r
+    tr = episode.tracks
+    gaps = obstacle_gaps(xy, obstacle_positions(tr, t), tr.radius, obstacles_present(tr, t))
+    return static, jnp.min(gaps, initial=jnp.inf) - r
+
+
+def _goal_tolerance(params: DWAParams, episode: EpisodeBatch):
+    return jnp.where(episode.goal_tolerance > 0, episode.goal_tolerance, params.goal_tolerance)
+
+
+def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> SimCarry:
+    """The state at t = 0 (already done if the start touches an obstacle or is at the goal)."""
+    episode = jax.tree.map(jnp.asarray, episode)
+    start = jnp.asarray(episode.start, jnp.float32)
+    xy = start[:2]
+    static, obst = _clearances(xy, jnp.float32(0.0), episode)
+    at_goal = _norm(xy - episode.goal) <= _goal_tolerance(params, episode)
+    reason = jnp.where(jnp.minimum(static, obst) < 0, COLLISION,
+                       jnp.where(at_goal, GOAL, RUNNING)).astype(jnp.int32)
+    suffix = _route_suffix(episode.key_nodes, episode.n_key_nodes)
+    remaining = _norm(xy - episode.key_nodes[0]) + suffix[0]
+    f0 = jnp.float32(0.0)
+    return SimCarry(k=jnp.int32(0), robot=RobotState(start, jnp.zeros(2, jnp.float32)),
+                    key_index=jnp.int32(0), done=reason != RUNNING, reason=reason,
+                    path_length=f0, min_static=static, min_obstacle=obst, cum_domega=f0,
+                    cum_dheading=f0, recovering_steps=jnp.int32(0), best_remaining=remaining,
+                    last_progress_t=f0, max_stall=f0)
+
+
+def _row(carry: SimCarry, dt: float):
+    t = carry.k.astype(jnp.float32) * dt
+    return jnp.concatenate([t[None], carry.robot.pose, carry.robot.velocity])
+
+
+def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry: SimCarry,
+             max_steps: int, options: SimOptions = SimOptions()):
+    """One control step of one episode. Returns ``(carry, (row (6,), row_valid ()))``; a done
+    episode (or one at ``max_steps``) comes back unchanged with ``row_valid`` False."""
+    from jaxnav.dwa import dwa_step, integrate
+    controller = options.controller or dwa_step
+    episode = jax.tree.map(jnp.asarray, episode)
+    dt = config.dt
+    active = ~carry.done & (carry.k < max_steps)
+    pose = carry.robot.pose
+    xy = pose[:2]
+    nodes, n = episode.key_nodes, episode.n_key_nodes
+    i = carry.key_index
+    for _ in range(options.key_node_advances):
+        i = _advance(i, xy, nodes, n, episode.start[:2], params.key_node_switch)
+    t = carry.k.astype(jnp.float32) * dt
+    sensed = sense(episode.tracks, t, xy, config.sensor_range)
+    out = controller(params, config, carry.robot, nodes[i], episode.goal, episode.world, sensed)
+    v, omega = out.control[0], out.control[1]
+    new_pose = integrate(pose, v, omega, dt)
+    k1 = carry.k + 1
+    t1 = k1.astype(jnp.float32) * dt
+    new_xy = new_pose[:2]
+    static, obst = _clearances(new_xy, t1, episode)
+    reached = _norm(new_xy - episode.goal) <= _goal_tolerance(params, episode)
+    collided = jnp.minimum(static, obst) < 0
+    timeout = k1 >= episode.step_limit
+    reason = jnp.where(collided, COLLISION,
+                       jnp.where(reached, GOAL, jnp.where(timeout, TIMEOUT, RUNNING)))
+    suffix = _route_suffix(nodes, n)
+    remaining = _norm(new_xy - nodes[i]) + suffix[i]
+    progressed = remaining < carry.best_remaining - options.stuck_progress_m
+    last_t = jnp.where(progressed, t1, carry.last_progress_t)
+    new = SimCarry(
+        k=k1, robot=RobotState(new_pose, out.control.astype(jnp.float32)), key_index=i,
+        done=reason != RUNNING, reason=reason.astype(jnp.int32),
+        path_length=carry.path_length + _norm(new_xy - xy),
+        min_static=jnp.minimum(carry.min_static, static),
+        min_obstacle=jnp.minimum(carry.min_obstacle, obst),
+        cum_domega=carry.cum_domega + jnp.abs(omega - carry.robot.velocity[1]),
+        cum_dheading=carry.cum_dheading + jnp.abs(omega) * dt,
+        recovering_steps=carry.recovering_steps + out.recovering.astype(jnp.int32),
+        best_remaining=jnp.where(progressed, remaining, carry.best_remaining),
+        last_progress_t=last_t, max_stall=jnp.maximum(carry.max_stall, t1 - last_t))
+    carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
+    return carry, (_row(carry, dt), active)
+
+
+def _finish(params, config, episode, carry: SimCarry, options: SimOptions, rows, valid):
+    dt = config.dt
+    truncated = ~carry.done
+    reason = jnp.where(truncated, TIMEOUT, carry.reason).astype(jnp.int32)
+    t_end = carry.k.astype(jnp.float32) * dt
+    stuck = (reason == TIMEOUT) & (t_end - carry.last_progress_t >= options.stuck_window_s)
+    return EpisodeOutput(
+        success=reason == GOAL, collision=reason == COLLISION, reason=reason,
+        travel_time=t_end, path_length=carry.path_length,
+        min_clearance=jnp.minimum(carry.min_static, carry.min_obstacle),
+        min_static_clearance=carry.min_static, min_obstacle_clearance=carry.min_obstacle,
+        steps=carry.k, cumulative_abs_domega=carry.cum_domega,
+        cumulative_abs_dheading=carry.cum_dheading, stuck=stuck, max_stall_s=carry.max_stall,
+        recovering_steps=carry.recovering_steps,
+        final_goal_distance=_norm(carry.robot.pose[:2] - episode.goal),
+        truncated=truncated, trajectory=rows, trajectory_valid=valid)
+
+
+def run_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max_steps: int,
+                options: SimOptions = SimOptions(), keep_trajectory: bool = True
+                ) -> EpisodeOutput:
+    """Simulate one episode for up to ``max_steps`` control steps (static).
+
+    Args:
+        params: traced DWA parameters (scalars).
+        config: static DWA configuration (its robot radius and limits are the robot's).
+        episode: one episode of an :class:`EpisodeBatch` (no leading axis).
+        max_steps: static scan length; an episode still running then is ``truncated`` (reason
+            timeout). Use :func:`steps_for` to cover the time limits.
+        options: static :class:`SimOptions`.
+        keep_trajectory: static; False drops the ``(max_steps+1, 6)`` trajectory (None fields).
+    """
+    episode = jax.tree.map(jnp.asarray, episode)  # NumPy leaves work eagerly too
+    carry0 = init_carry(params, config, episode)
+
+    def body(carry, _):
+        carry, (row, valid) = sim_step(params, config, episode, carry, max_steps, options)
+        return carry, ((row, valid) if keep_trajectory else None)
+
+    if not options.early_exit:
+        carry, ys = jax.lax.scan(body, carry0, None, length=max_steps)
+        rows, valid = ys if keep_trajectory else (None, None)
+    else:
+        s = options.block_steps
+        n_blocks = -(-max_steps // s)
+        buf = (jnp.zeros((n_blocks * s, 6), jnp.float32), jnp.zeros((n_blocks * s,), bool))
+
+        def cond(state):
+            b, carry, _ = state
+            return (b < n_blocks) & ~carry.done
+
+        def block(state):
+            b, carry, buf = state
+            carry, ys = jax.lax.scan(body, carry, None, length=s)
+            if keep_trajectory:
+                buf = (jax.lax.dynamic_update_slice(buf[0], ys[0], (b * s, 0)),
+                       jax.lax.dynamic_update_slice(buf[1], ys[1], (b * s,)))
+            return b + 1, carry, buf
+
+        _, carry, buf = jax.lax.while_loop(cond, block, (jnp.int32(0), carry0, buf))
+        rows, valid = (buf[0][:max_steps], buf[1][:max_steps]) if keep_trajectory else (None, None)
+        if keep_trajectory:
+            # Rows of blocks never run are zeros; fill them with the frozen final state.
+            rows = jnp.where((jnp.arange(max_steps) < carry.k)[:, None], rows,
+                             _row(carry, config.dt)[None, :])
+    if keep_trajectory:
+        rows = jnp.concatenate([_row(carry0, config.dt)[None], rows])
+        valid = jnp.concatenate([jnp.ones((1,), bool), valid])
+    return _finish(params, config, episode, carry, options, rows, valid)
+
+
+# ------------------------------------------------------------------------------- batches
+def simulate_batch(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_steps: int,
+                   options: SimOptions = SimOptions(), keep_trajectory: bool = False
+                   ) -> EpisodeOutput:
+    """:func:`run_episode` vmapped over the E episodes of ``batch``; one parameter set."""
+    return jax.vmap(lambda ep: run_episode(params, config, ep, max_steps, options,
+                                           keep_trajectory))(batch)
+
+
+def simulate_sweep(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_steps: int,
+                   options: SimOptions = SimOptions(), keep_trajectory: bool = False
+                   ) -> EpisodeOutput:
+    """P parameter sets (leaves with a leading axis P) x E episodes: outputs ``(P, E, ...)``."""
+    return jax.vmap(lambda p: simulate_batch(p, config, batch, max_steps, options,
+                                             keep_trajectory))(params)
+
+
+_STATIC = ("config", "max_steps", "options", "keep_trajectory")
+#: Jitted outermost boundaries (config, max_steps, options, keep_trajectory static).
+run_episode_jit = jax.jit(run_episode, static_argnames=_STATIC)
+simulate_batch_jit = jax.jit(simulate_batch, static_argnames=_STATIC)
+simulate_sweep_jit = jax.jit(simulate_sweep, static_argnames=_STATIC)
+
+
+def _pad_chunk(chunk: EpisodeBatch, size: int) -> EpisodeBatch:
+    n = chunk.start.shape[0]
+    if n == size:
+        return chunk
+    idx = np.concatenate([np.arange(n), np.full(size - n, n - 1)])
+    return jax.tree.map(lambda x: np.asarray(x)[idx], chunk)
+
+
+def run_chunked(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_steps: int, *,
+                chunk_size: int = 256, options: SimOptions = SimOptions(early_exit=True),
+                keep_trajectory: bool = False, sweep: bool = False,
+                pad_chunks: bool = False) -> EpisodeOutput:
+    """Run a batch through the jitted simulator in fixed-size chunks; NumPy outputs.
+
+    Every chunk has ``min(chunk_size, E)`` episodes (``chunk_size`` with ``pad_chunks``; the
+    last is padded by repeating an episode), so one compilation serves them all and device memory
+    is bounded by the chunk. With ``sweep``, ``params`` leaves carry a leading axis P and outputs
+    are ``(P, E, ...)``.
+    """
+    e = int(np.shape(batch.start)[0])
+    size = int(chunk_size) if pad_chunks else max(1, min(int(chunk_size), e))
+    fn = simulate_sweep_jit if sweep else simulate_batch_jit
+    axis = 1 if sweep else 0
+    outs = []
+    for lo in range(0, e, size):
+        idx = np.arange(lo, min(lo + size, e))
+        chunk = batch.take(idx)
+        out = fn(params, config, _pad_chunk(chunk, size), max_steps=max_steps, options=options,
+                 keep_trajectory=keep_trajectory)
+        keep = np.arange(len(idx))
+        outs.append(jax.tree.map(lambda x, keep=keep: np.take(np.asarray(x), keep, axis=axis),
+                                 out))
+    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=axis), *outs)

@@ -1,0 +1,119 @@
+"""simulate(): planning + batched episodes, result format (DESIGN §4), planners, overrides."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from jaxnav.dwa.types import DWAConfig
+from jaxnav.errors import ConfigError
+from jaxnav.grid import Grid
+from jaxnav.sim import simulate
+from jaxnav.sim.episode import simulate_batch_jit
+from jaxnav.sim.examples import corridor
+from jaxnav.sim.scenario import ObstacleSpec, Scenario, save_scenario
+
+SMALL = DWAConfig.improved(n_v=5, n_omega=7)
+DESIGN_KEYS = {"scenario", "planner", "success", "collision", "reason", "travel_time",
+               "path_length", "min_clearance", "steps", "robot_radius", "goal_tolerance",
+               "compute_time_s", "global_path", "key_nodes", "trajectory"}
+
+
+def walled_off():
+    occ = np.zeros((6, 12), bool)
+    occ[:, 6] = True  # a full wall: the right half cannot be reached
+    occ[0, :] = occ[-1, :] = True
+    return Scenario(grid=Grid(occ, 0.5), start=(1.0, 1.5, 0.0), goal=(4.5, 1.5),
+                    time_limit=10.0, name="walled")
+
+
+@pytest.fixture(scope="module")
+def results():
+    scns = [corridor(length=20, width=4, time_limit=25.0, name="free"), walled_off(),
+            corridor(length=12, width=4, time_limit=20.0, name="small-robot",
+                     obstacles=[ObstacleSpec("linear", (4.0, 2.5), (0.0, -0.2), 0.3)]).with_(
+                robot={"radius": 0.2, "v_max": 0.5})]
+    return scns, simulate(scns, config=SMALL)
+
+
+def test_result_keys_and_json(results):
+    _, res = results
+    assert [r["scenario"] for r in res] == ["free", "walled", "small-robot"]
+    for r in res:
+        assert DESIGN_KEYS <= set(r), DESIGN_KEYS - set(r)
+        assert {"stuck", "cumulative_abs_domega", "cumulative_abs_dheading", "plan_length",
+                "plan_time_s"} <= set(r)
+        assert r["planner"] == "improved"
+        json.dumps(r, allow_nan=False)  # valid JSON: no NaN / inf anywhere
+        assert r["reason"] in ("goal", "collision", "timeout", "no_path")
+        assert r["success"] == (r["reason"] == "goal")
+        assert r["collision"] == (r["reason"] == "collision")
+
+
+def test_free_corridor_result(results):
+    scns, res = results
+    r, s = res[0], scns[0]
+    assert r["success"] and r["reason"] == "goal"
+    tr = np.asarray(r["trajectory"])
+    assert tr.shape == (r["steps"] + 1, 6)
+    assert np.allclose(tr[0], [0.0, *s.start, 0.0, 0.0], atol=1e-6)
+    assert math.dist(tr[-1, 1:3], s.goal) <= r["goal_tolerance"] + 1e-6
+    assert r["travel_time"] == pytest.approx(tr[-1, 0]) == pytest.approx(r["steps"] * 0.1)
+    kn = np.asarray(r["key_nodes"])
+    assert kn.shape[1] == 2 and np.allclose(kn[-1], s.grid.cell_to_world(
+        s.grid.world_to_cell(s.goal)))
+    gp = np.asarray(r["global_path"])
+    assert len(gp) >= len(kn) and np.allclose(gp[0], kn[0])
+    assert r["compute_time_s"] >= r["plan_time_s"] > 0
+
+
+def test_no_path_is_reported_not_simulated(results):
+    _, res = results
+    r = res[1]
+    assert r["reason"] == "no_path" and not r["success"] and not r["collision"]
+    assert r["steps"] == 0 and r["travel_time"] == 0 and r["path_length"] == 0
+    assert r["trajectory"] == [[0.0, 1.0, 1.5, 0.0, 0.0, 0.0]]
+    assert r["global_path"] == [] and r["key_nodes"] == []
+    assert r["min_clearance"] == pytest.approx(1.0 - 0.3)  # 1 m from the walls and the edge
+
+
+def test_robot_overrides_apply(results):
+    _, res = results
+    r = res[2]
+    assert r["robot_radius"] == 0.2
+    tr = np.asarray(r["trajectory"])
+    assert tr[:, 4].max() <= 0.5 + 1e-6
+    assert tr[:, 4].max() > 0.3  # it did drive
+
+
+def test_paths_params_and_planners(tmp_path):
+    scn = corridor(length=14, width=4, time_limit=3.0, name="c")
+    path = save_scenario(scn, tmp_path / "c.json")
+    (r,) = simulate([path], planner="traditional", params={"alpha": 0.2}, config=SMALL,
+                    keep_trajectory=False)
+    assert r["scenario"] == "c" and r["planner"] == "traditional"
+    assert r["params"]["alpha"] == pytest.approx(0.2)
+    assert r["trajectory"] is None and r["reason"] == "timeout" and r["steps"] == 30
+    with pytest.raises(ConfigError, match="not implemented"):
+        simulate([scn], planner="astar-apf")
+    with pytest.raises(ConfigError, match="unknown planner"):
+        simulate([scn], planner="dijkstra")
+    with pytest.raises(ConfigError):
+        simulate([scn], params={"alpha": -1.0})
+
+
+def test_goal_tolerance_override():
+    scn = corridor(length=14, width=4, time_limit=20.0, goal_tolerance=2.0)
+    (r,) = simulate(scn, config=SMALL)
+    assert r["goal_tolerance"] == 2.0 and r["success"]
+    assert 1.9 <= math.dist(r["trajectory"][-1][1:3], scn.goal) <= 2.0
+
+
+def test_second_call_with_the_same_shapes_does_not_recompile():
+    a = corridor(length=14, width=4, time_limit=4.0, name="a")
+    b = corridor(length=13, width=4, time_limit=3.5, name="b")  # pads to the same shapes
+    simulate([a], config=SMALL, keep_trajectory=False)
+    n = simulate_batch_jit._cache_size()
+    simulate([b], config=SMALL, keep_trajectory=False)
+    assert simulate_batch_jit._cache_size() == n
