@@ -6,13 +6,14 @@ Data flow: maps -> Grid -> global planner (CPU A*) -> key nodes -> episode simul
 
 from jaxnav.errors import (ConfigError, JaxnavError, MapFormatError, PlanningError,
                            ScenarioError)
+from jaxnav.astar import AStarConfig, PlanResult, plan, plan_many
 from jaxnav.grid import Grid
 from jaxnav.maps import generate, load_map, load_scen, random_start_goal, save_map, uniform, warehouse
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ConfigError", "Grid", "JaxnavError", "MapFormatError", "PlanningError", "ScenarioError",
+    "AStarConfig", "ConfigError", "Grid", "PlanResult", "plan", "plan_many", "JaxnavError", "MapFormatError", "PlanningError", "ScenarioError",
     "__version__", "generate", "load_map", "load_scen", "random_start_goal", "save_map",
     "uniform", "warehouse",
 ]
