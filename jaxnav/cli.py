@@ -187,6 +187,43 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------- simulate
+def _numbered(path: Path, i: int, n: int) -> Path:
+    return path if n == 1 else path.with_name(f"{path.stem}_{i:03d}{path.suffix}")
+
+
+def cmd_simulate(args) -> int:
+    from jaxnav.sim import load_scenario, pipelines, simulate
+    if args.planner not in pipelines():
+        raise UsageError(f"unknown planner {args.planner!r}; available: "
+                         f"{', '.join(pipelines())}", field="--planner")
+    params = None
+    if args.params is not None:
+        from jaxnav.params import load_params_file
+        params = load_params_file(args.params)
+    scenarios = [load_scenario(p) for p in args.scenarios]  # validate all before any work
+    keep = args.json or args.plot is not None or args.gif is not None
+    results = simulate(scenarios, planner=args.planner, params=params, keep_trajectory=keep)
+    for r in results:
+        if args.json:
+            _print_json(r)
+        else:
+            clearance = r["min_clearance"]
+            print(f"{r['scenario']}: {r['reason']:8s} travel {r['travel_time']:6.1f} s  "
+                  f"path {r['path_length']:6.1f} m  min clearance "
+                  f"{'n/a' if clearance is None else f'{clearance:.3f} m'}  steps {r['steps']}")
+    n = len(results)
+    if args.plot is not None or args.gif is not None:
+        from jaxnav.viz.episode import animate_episode, plot_episode
+        for i, (r, s) in enumerate(zip(results, scenarios)):
+            if args.plot is not None:
+                plot_episode(r, s, _numbered(args.plot, i, n))
+            if args.gif is not None:
+                animate_episode(r, s, _numbered(args.gif, i, n))
+        print(f"figures written: {args.plot or ''} {args.gif or ''}".rstrip(), file=sys.stderr)
+    return 0
+
+
 # ---------------------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
     from jaxnav.sweep import run_sweep
@@ -262,6 +299,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenarios", action="store_true",
                    help="write jaxnav-scenario/1 JSON files with moving obstacles")
     s.set_defaults(func=cmd_generate)
+
+    s = sub.add_parser("simulate", help="simulate scenario files (global plan + DWA), batched",
+                       description="Plan and simulate jaxnav-scenario/1 files, all in one "
+                       "batched JAX call. --json prints one episode result per line.")
+    s.add_argument("scenarios", type=Path, nargs="+", metavar="SCENARIO",
+                   help="jaxnav-scenario/1 JSON files")
+    s.add_argument("--planner", default="improved",
+                   help="improved (default) | traditional | astar-apf | rrt-dwa")
+    s.add_argument("--params", type=Path, default=None,
+                   help="DWA parameters: a sweep's best.json or a flat TOML/JSON")
+    s.add_argument("--json", action="store_true", help="one JSON episode result per scenario")
+    s.add_argument("--plot", type=Path, default=None,
+                   help="PNG of the run (numbered _000, _001... for several scenarios)")
+    s.add_argument("--gif", type=Path, default=None, help="animated GIF of the run")
+    s.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",
                        description="Run a parameter sweep defined in a TOML file (see sweeps/). "
