@@ -207,3 +207,24 @@ def test_expanded_mask_counts_expanded_cells():
     assert int(kin.expanded_mask.sum()) == kin.expanded_cells <= kin.expanded
     assert kin.expanded_cells < kin.expanded
     assert not kin.expanded_mask[24, 24]
+
+
+@pytest.mark.parametrize("density", [0.1, 0.3])
+def test_lengths_equal_dijkstra_on_larger_maps(density):
+    # long paths: a wrong step cost or open-list order shows here even when small maps hide it
+    rng = np.random.default_rng(int(density * 100))
+    for _ in range(3):
+        occ = rng.random((35, 45)) < density
+        free = np.argwhere(~occ)
+        for _ in range(3):
+            a, b = free[rng.integers(len(free), size=2)]
+            start, goal = (int(a[1]), int(a[0])), (int(b[1]), int(b[0]))
+            for cc in (True, False):
+                ref = dijkstra_length(occ, start, goal, cc)
+                for queue in ("heap", "bucket"):
+                    found, _, _, cells, _ = kernel.search(Grid(occ), start, goal,
+                                                          corner_cutting=cc, weight=1.0,
+                                                          node_adaptive=False, queue=queue)
+                    assert found == bool(np.isfinite(ref))
+                    if found:
+                        assert cells_length(cells) == pytest.approx(ref, abs=1e-9)

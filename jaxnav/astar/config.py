@@ -35,10 +35,10 @@ DEFAULT_SAFETY_CELLS = 0.8
 #: Default minimum turning radius when the kinematic constraint is on, in cells. With the
 #: tangent-arc rule of :func:`jaxnav.astar.kernel.turn_radius_table`, half a cell allows 45 deg
 #: turns (radius 1.207) and 90 deg corners (0.5 orthogonal, 0.707 diagonal) and forbids 135 deg
-#: hairpins (0.207) and reversing (0). In the bench ablation (50x50 maps, 25 % obstacles) 0.75 cells,
-#: which also forbids the orthogonal 90 deg corner, made improved paths ~16 % longer and lost the
-#: node savings (more states expanded than traditional A*). Give ``min_turn_radius_m`` for a real
-#: vehicle.
+#: hairpins (0.207) and reversing (0). In the bench ablation (50x50 maps, 25 % obstacles) 0.75
+#: cells, which also forbids the orthogonal 90 deg corner, made improved paths ~16 % longer and
+#: lost the node savings (more states expanded than traditional A*). Give ``min_turn_radius_m``
+#: for a real vehicle.
 DEFAULT_TURN_RADIUS_CELLS = 0.5
 
 
