@@ -47,7 +47,7 @@ class PlanResult(NamedTuple):
     turns: int  # vertices of the final path with heading change > 1e-6 rad
     turn_angle_deg: float  # degrees, sum of |heading change| over the final path
     min_clearance: float  # m, final path to the nearest blocked cell square (outside = blocked)
-    plan_time_s: float  # s, wall time of search + smoothing
+    plan_time_s: float  # s, wall time of search + smoothing (eq. 2 weight included)
     config: AStarConfig
     expanded_cells: int = 0  # distinct grid cells expanded (= expanded without headings); the
     #                          paper's "search space" (Fig. 6 grey cells)
@@ -121,6 +121,7 @@ def _start_dir(start_heading) -> int:
 def _plan_checked(grid, start, goal, config: AStarConfig, start_dir: int,
                   record_expanded: bool) -> PlanResult:
     """``plan`` after validation (start/goal free cells, config checked against the grid)."""
+    t0 = time.perf_counter()
     res = grid.resolution
     weight = config.heuristic_weight
     node_adaptive = config.adaptive_weight == "node"
@@ -130,7 +131,6 @@ def _plan_checked(grid, start, goal, config: AStarConfig, start_dir: int,
             np.array(goal, dtype=np.int64))[0])
     r = config.turn_radius_for(res)
     allowed = None if r is None else kernel.turn_allowed_table(r / res)
-    t0 = time.perf_counter()
     found, expanded, expanded_cells, cells, mask = kernel.search(
         grid, start, goal, corner_cutting=config.corner_cutting, weight=weight,
         node_adaptive=node_adaptive, turn_allowed=allowed, start_dir=start_dir,

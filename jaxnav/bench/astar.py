@@ -12,8 +12,9 @@ One run measures, on the same machine and the same queries:
   largest ``|length - optimal_length|`` of ``optimal``.
 * **paper50**: traditional vs improved on paper-style 50x50 maps (1 m cells) at 20, 25 and 30 %
   obstacles, the five start/goal groups of Table 1 (1-based there, 0-based here), over seeded maps;
-  queries that both planners solve. Means, spread and relative changes beside the paper's, and an
-  ablation (each improvement alone, and improved less each) at 25 %.
+  queries that both planners solve (planning time: fastest of 3 runs). Means, spread and relative
+  changes beside the paper's, and an ablation (each improvement alone, and improved less each) at
+  25 %.
 * **plan_many**: speed-up of ``plan_many`` at 2 workers against 1 on the random256 queries.
 * **memory_1024**: peak RSS of a fresh process planning one corner-to-corner query on a
   1024x1024 map at 25 %, against the same process without the query.
@@ -89,6 +90,13 @@ def _machine() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} (numba {numba.__version__})"
+
+
+def _load():
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
 
 
 def _median(xs):
@@ -192,7 +200,7 @@ def movingai_queries(stride: int = 1):
 
 
 # ---------------------------------------------------------------------------------- paper 50x50
-def _paper_runs(configs: dict, n_maps: int, density: float, seed: int) -> dict:
+def _paper_runs(configs: dict, n_maps: int, density: float, seed: int, reps: int = 3) -> dict:
     groups = [((a[0] - 1, a[1] - 1), (b[0] - 1, b[1] - 1)) for a, b in PAPER_GROUPS]
     keep = [c for pair in groups for c in pair]
     rows = {n: [] for n in configs}
@@ -204,7 +212,9 @@ def _paper_runs(configs: dict, n_maps: int, density: float, seed: int) -> dict:
         grid = _uniform(50, 50, density, seed * 1000 + i, keep_free=keep)
         for s, g in groups:
             attempted += 1
-            res = {n: plan(grid, s, g, c) for n, c in configs.items()}
+            # fastest of `reps` runs: the planners are deterministic, only the time varies
+            res = {n: min((plan(grid, s, g, c) for _ in range(reps)),
+                          key=lambda r: r.plan_time_s) for n, c in configs.items()}
             if all(r.found for r in res.values()):
                 for n, r in res.items():
                     rows[n].append([getattr(r, m) for m in METRICS])
@@ -265,7 +275,7 @@ def bench_paper50(n_maps: int = 50, densities=(0.2, 0.25, 0.3), seed: int = 1,
 
 
 # ---------------------------------------------------------------------------------- plan_many
-def bench_plan_many(queries, reps: int = 3, config: str = "traditional") -> dict:
+def bench_plan_many(queries, reps: int = 5, config: str = "traditional") -> dict:
     grids = [q[0] for q in queries]
     starts = [q[1] for q in queries]
     goals = [q[2] for q in queries]
@@ -341,7 +351,7 @@ def run_astar_bench(quick: bool = False, *, seed: int = 0) -> dict:
     """Run every measurement; returns a JSON-able dict (see the module docstring)."""
     t_start = time.perf_counter()
     pa = _pyastar()
-    result = {"machine": _machine(), "quick": quick,
+    result = {"machine": _machine(), "quick": quick, "load_average": _load(),
               "pyastar2d": None if pa is None else getattr(pa, "__version__", "installed")}
     n_maps, per_map, reps = (4, 3, 2) if quick else (20, 5, 3)
     queries = random256_queries(n_maps, per_map, seed)
@@ -358,9 +368,10 @@ def run_astar_bench(quick: bool = False, *, seed: int = 0) -> dict:
         entry["optimal_max_abs_error"] = float(max(err))
         result["movingai"] = {"files": "warehouse-*-even-1.scen", **entry}
     result["paper50"] = bench_paper50(n_maps=10 if quick else 50)
-    result["plan_many"] = bench_plan_many(queries, reps=1 if quick else 3)
+    result["plan_many"] = bench_plan_many(queries, reps=2 if quick else 5)
     result["memory_1024"] = bench_memory_1024(("traditional", "improved") if quick else
                                               ("traditional", "improved", "kinematic_weight1"))
+    result["load_average_end"] = _load()
     result["bench_seconds"] = time.perf_counter() - t_start
     return result
 
@@ -371,8 +382,9 @@ def _f(x, fmt="{:.2f}"):
 
 def format_astar_table(result: dict) -> str:
     """Markdown tables of a :func:`run_astar_bench` result (for the README)."""
-    lines = [f"Machine: {result['machine']}; pyastar2d: {result['pyastar2d'] or 'not installed'}."
-             , ""]
+    lines = [f"Machine: {result['machine']}; load average at start {result.get('load_average')}, "
+             f"end {result.get('load_average_end')}; pyastar2d: "
+             f"{result['pyastar2d'] or 'not installed'}.", ""]
     for key, title in (("random256", "256x256 random maps, 25 % obstacles"),
                        ("movingai", "MovingAI warehouse-*-even-1.scen")):
         r = result.get(key)
