@@ -83,7 +83,8 @@ def cmd_plan(args) -> int:
     grid = load_map(args.map, resolution=args.resolution)
     start, goal = _cell(args.start, "--start"), _cell(args.goal, "--goal")
     planners = ["traditional", "improved"] if args.compare else [args.planner]
-    results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance))
+    results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance),
+                          record_expanded=args.plot is not None)
                for name in planners}
     for name, res in results.items():
         if args.json:

@@ -26,8 +26,11 @@ def plan_comparison(out: Path, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     start, goal = random_start_goal(grid, rng, min_distance_m=0.6 * min(grid.size_m))
     start, goal = tuple(int(v) for v in start), tuple(int(v) for v in goal)
-    results = {"traditional": plan(grid, start, goal, AStarConfig.traditional()),
-               "improved": plan(grid, start, goal, AStarConfig.improved())}
+    configs = {"traditional": AStarConfig.traditional(), "improved": AStarConfig.improved()}
+    for config in configs.values():  # warm the compiled kernels so plan times are steady-state
+        plan(grid, start, goal, config)
+    results = {name: plan(grid, start, goal, c, record_expanded=True)
+               for name, c in configs.items()}
     save_map(grid, out / "warehouse.map")
     png = plot_plans(grid, results, out / "astar_paths.png", start=start, goal=goal,
                      title=f"warehouse seed {seed}: traditional vs improved A*")
