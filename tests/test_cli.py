@@ -1,0 +1,90 @@
+"""The `jaxnav` command line: exit codes, one-line errors, JSON outputs."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from jaxnav.cli import main
+
+MOVINGAI_MAP = "movingai/maps/random-32-32-10.map"
+MOVINGAI_SCEN = "movingai/scen/random-32-32-10-even-1.scen"
+
+
+def run_cli(*args, timeout=600):
+    """Run the real console entry point in a subprocess (exit code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "jaxnav.cli", *map(str, args)], capture_output=True,
+                       text=True, timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_plan_json_fields(tmp_path, capsys):
+    (tmp_path / "m.map").write_text("type octile\nheight 3\nwidth 5\nmap\n.....\n.@@@.\n.....\n")
+    assert main(["plan", str(tmp_path / "m.map"), "--start", "0,1", "--goal", "4,1", "--json",
+                 "--compare", "--plot", str(tmp_path / "p.png")]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [d["planner"] for d in lines] == ["traditional", "improved"]
+    for d in lines:
+        assert d["found"] and d["cells"][0] == [0, 1] and d["cells"][-1] == [4, 1]
+        assert d["key_nodes"][0] == [0.5, 1.5] and d["key_nodes"][-1] == [4.5, 1.5]
+    assert (tmp_path / "p.png").stat().st_size > 1000
+
+
+def test_plan_no_path_is_reported_not_an_error(tmp_path, capsys):
+    (tmp_path / "m.map").write_text("type octile\nheight 3\nwidth 3\nmap\n.@.\n.@.\n.@.\n")
+    assert main(["plan", str(tmp_path / "m.map"), "--start", "0,0", "--goal", "2,2",
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["found"] is False and d["cells"] == []
+
+
+def test_scen_json_last_line_summary(bench):
+    rc, out, err = run_cli("scen", bench / MOVINGAI_MAP, bench / MOVINGAI_SCEN, "--json")
+    assert rc == 0, err
+    lines = out.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert summary == {"matched": 90, "total": 90, "max_abs_error": summary["max_abs_error"]}
+    assert summary["max_abs_error"] < 1e-6 and len(lines) == 91
+
+
+@pytest.mark.parametrize("content, args, needle", [
+    ("type octile\nheight 2\nwidth 3\nmap\n...\n..\n", ["--start", "0,0", "--goal", "1,0"],
+     "m.map"),
+    ("type octile\nheight 1\nwidth 3\nmap\n.x.\n", ["--start", "0,0", "--goal", "2,0"], "m.map"),
+    ("type octile\nheight 1\nwidth 3\nmap\n...\n", ["--start", "a,0", "--goal", "2,0"],
+     "--start"),
+    ("type octile\nheight 1\nwidth 3\nmap\n.@.\n", ["--start", "0,0", "--goal", "1,0"], "goal"),
+    ("type octile\nheight 1\nwidth 3\nmap\n...\n", ["--start", "0,5", "--goal", "1,0"], "start"),
+    ("type octile\nheight 1\nwidth 3\nmap\n...\n",
+     ["--start", "0,0", "--goal", "1,0", "--safety-distance", "0.3"], "safety_distance"),
+])
+def test_plan_bad_input_exits_2_with_one_line(tmp_path, content, args, needle):
+    (tmp_path / "m.map").write_text(content)
+    rc, out, err = run_cli("plan", tmp_path / "m.map", *args)
+    assert rc == 2, (out, err)
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert needle in err
+
+
+def test_usage_errors_exit_2_one_line():
+    for argv in (["plan"], ["nonsense"], ["generate", "--kind", "moon", "--count", "1",
+                                          "--out", "x"]):
+        rc, _, err = run_cli(*argv)
+        assert rc == 2 and len(err.strip().splitlines()) == 1, (argv, err)
+
+
+def test_generate_maps_reproducible(tmp_path):
+    for d in ("a", "b"):
+        assert main(["generate", "--kind", "warehouse", "--count", "3", "--seed", "7",
+                     "--out", str(tmp_path / d)]) == 0
+    a = sorted((tmp_path / "a").iterdir())
+    b = sorted((tmp_path / "b").iterdir())
+    assert len(a) == 3 and [p.read_text() for p in a] == [p.read_text() for p in b]
+    assert main(["generate", "--kind", "uniform", "--count", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_help_for_every_command():
+    for cmd in ("plan", "scen", "simulate", "generate", "sweep", "bench", "demo"):
+        rc, out, _ = run_cli(cmd, "--help")
+        assert rc == 0 and "usage" in out.lower()
