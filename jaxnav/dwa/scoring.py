@@ -71,6 +71,7 @@ _FAR = 1.0e6
 _TINY2 = 1.0e-12
 #: 1.5 * 2^23: adding it to a float32 of magnitude < 2^22 rounds it to an integer in the mantissa.
 _MAGIC = 12582912.0
+_MAGIC_BITS = 0x4B400000  # its float32 bit pattern
 
 
 def sample_times(dt: float, steps: int) -> jax.Array:
@@ -111,6 +112,7 @@ class CandidateScores(NamedTuple):
     velocity_n: jax.Array  # shape=(N,), float32
     alpha_eff: jax.Array  # shape=(), float32: heading weight after density scaling
     score: jax.Array  # shape=(N,), float32: weighted sum; only meaningful where admissible
+    n_admissible: jax.Array  # shape=(), int32: admissible candidates
 
     # Shortcuts so that callers need not reach into ``geometry``.
     @property
@@ -140,23 +142,30 @@ def static_clearance(px: jax.Array, py: jax.Array, world: StaticWorld) -> jax.Ar
     h, w = df.shape
     res = world.resolution
     inv = 1.0 / res
-    # Nearest cell centre, by round-to-nearest through the float mantissa (adding 1.5 * 2^23):
-    # cheaper than floor + a saturating float->int convert, which XLA emits as scalar code. Any
-    # centre gives a valid bound (the field is 1-Lipschitz); this one is the cell containing p
-    # except exactly on a cell boundary, where either neighbour is equally good.
-    gx = px * inv - 0.5
+    # Nearest cell centre: round-to-nearest-even of p / res - 1/2 (vectorises, unlike floor +
+    # a saturating float->int convert, which XLA's CPU backend emits as scalar code). Any centre
+    # gives a valid bound (the field is 1-Lipschitz); this one is the cell containing p except
+    # exactly on a boundary, where either neighbour is as good. Offsets are taken from the
+    # unclipped centre, so a point off the map (or in padding) gets ``0 - |offset| <= 0`` whatever
+    # the padding.
+    gx = px * inv - 0.5  # cell units, centres at integers
     gy = py * inv - 0.5
-    inside = (gx >= -0.5) & (gx < w - 0.5) & (gy >= -0.5) & (gy < h - 0.5)
-    mx = _select_min(_select_max(gx, 0.0), w - 1.0) + _MAGIC
-    my = _select_min(_select_max(gy, 0.0), h - 1.0) + _MAGIC
-    magic_bits = jax.lax.bitcast_convert_type(jnp.float32(_MAGIC), jnp.int32)
-    ix = jax.lax.bitcast_convert_type(mx, jnp.int32) - magic_bits
-    iy = jax.lax.bitcast_convert_type(my, jnp.int32) - magic_bits
-    d_centre = df.reshape(-1).at[iy * w + ix].get(mode="promise_in_bounds")
-    # Offsets from the *unclipped* nearest centre, so points off the map get 0 - |offset| <= 0.
-    ox = (gx - (jnp.round(gx))) * res
-    oy = (gy - (jnp.round(gy))) * res
-    off = jnp.sqrt(ox * ox + oy * oy + _TINY2)
+    rx = jnp.round(gx)
+    ry = jnp.round(gy)
+    inside = (rx >= 0) & (rx <= w - 1) & (ry >= 0) & (ry <= h - 1)
+    flat = _select_min(_select_max(ry, 0.0), h - 1.0) * w + _select_min(_select_max(rx, 0.0),
+                                                                      w - 1.0)
+    if h * w < 2 ** 22:
+        # The flat index is an exact integer below 2^22: its bits show through the mantissa of
+        # flat + 1.5 * 2^23 (no saturating convert). The selects above keep XLA from folding the
+        # constant into the rounding.
+        flat = jax.lax.bitcast_convert_type(flat + _MAGIC, jnp.int32) - _MAGIC_BITS
+    else:
+        flat = flat.astype(jnp.int32)
+    d_centre = df.reshape(-1).at[flat].get(mode="promise_in_bounds")
+    ox = gx - rx
+    oy = gy - ry
+    off = jnp.sqrt(ox * ox + oy * oy + _TINY2) * res
     return jnp.where(inside, d_centre, 0.0) - off
 
 
@@ -187,10 +196,12 @@ def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles
     # on purpose: XLA never fuses a dot into its consumers, so the centres are materialised once
     # instead of being re-derived (mask selects, multiply-adds) inside the per-point loop.
     basis = jnp.stack([jnp.ones_like(tt), tt])  # shape=(2, T')
-    cx = jnp.dot(jnp.stack([pos[:, 0], vel[:, 0]], axis=1), basis,
-                 precision=jax.lax.Precision.HIGHEST).reshape((-1,) + tshape)
-    cy = jnp.dot(jnp.stack([pos[:, 1], vel[:, 1]], axis=1), basis,
-                 precision=jax.lax.Precision.HIGHEST).reshape((-1,) + tshape)
+    coef = jnp.concatenate([jnp.stack([pos[:, 0], vel[:, 0]], axis=1),
+                            jnp.stack([pos[:, 1], vel[:, 1]], axis=1)])  # shape=(2K, 2)
+    centres = jnp.dot(coef, basis, precision=jax.lax.Precision.HIGHEST)  # shape=(2K, T')
+    k_obs = pos.shape[0]
+    cx = centres[:k_obs].reshape((-1,) + tshape)
+    cy = centres[k_obs:].reshape((-1,) + tshape)
     lead = (1,) * (jnp.ndim(px) - len(tshape))  # explicit ranks (no implicit promotion)
     cx = cx.reshape((-1,) + lead + tshape)
     cy = cy.reshape((-1,) + lead + tshape)
@@ -251,9 +262,10 @@ def heading_term(end_xy: jax.Array, end_theta: jax.Array, target: jax.Array) -> 
     dx = target[0] - end_xy[..., 0]
     dy = target[1] - end_xy[..., 1]
     near = dx * dx + dy * dy < _TINY2
-    bearing = jnp.arctan2(jnp.where(near, jnp.sin(end_theta), dy),
-                          jnp.where(near, jnp.cos(end_theta), dx))
-    return 1.0 - jnp.abs(wrap_angle(bearing - end_theta)) / jnp.pi
+    # Double where: atan2 never sees (0, 0), whose gradient is NaN.
+    bearing = jnp.arctan2(jnp.where(near, 0.0, dy), jnp.where(near, 1.0, dx))
+    diff = jnp.where(near, 0.0, wrap_angle(bearing - end_theta))
+    return 1.0 - jnp.abs(diff) / jnp.pi
 
 
 def velocity_term(v: jax.Array, config: DWAConfig) -> jax.Array:
@@ -270,8 +282,11 @@ def dist_term(clearance: jax.Array, safety_distance: jax.Array, cap: float) -> j
 
 
 def normalise(term: jax.Array, admissible: jax.Array) -> jax.Array:
-    """The paper's sigma: ``term / sum(term over admissible)``; zero when that sum is zero."""
-    total = jnp.sum(jnp.where(admissible, term, 0.0))
+    """The paper's sigma: ``term / sum(term over admissible)``; zero when that sum is zero.
+
+    ``term``: shape ``(..., N)``, normalised along the last axis; ``admissible`` broadcasts to it.
+    """
+    total = jnp.sum(jnp.where(admissible, term, 0.0), axis=-1, keepdims=True)
     ok = total > 0
     return jnp.where(ok, term / jnp.where(ok, total, 1.0), 0.0)
 
@@ -346,13 +361,17 @@ def combine_scores(params: DWAParams, config: DWAConfig,
     """
     adm = geometry.admissible
     dist = dist_term(geometry.clearance, params.safety_distance, config.sensor_range)
-    heading_n = normalise(geometry.heading, adm)
-    dist_n = normalise(dist, adm)
-    velocity_n = normalise(geometry.velocity, adm)
+    # One reduction for the three sums and the admissible count (fewer kernels per step).
+    terms = jnp.stack([geometry.heading, dist, geometry.velocity, jnp.ones_like(dist)])
+    totals = jnp.sum(jnp.where(adm[None, :], terms, 0.0), axis=-1, keepdims=True)  # shape=(4, 1)
+    ok = totals > 0
+    heading_n, dist_n, velocity_n, _ = jnp.where(ok, terms / jnp.where(ok, totals, 1.0), 0.0)
+    n_admissible = totals[3, 0].astype(jnp.int32)
     alpha_eff = scaled_alpha(params, config, geometry.density)
     score = alpha_eff * heading_n + params.delta * dist_n + params.gamma * velocity_n
     return CandidateScores(geometry=geometry, dist=dist, heading_n=heading_n, dist_n=dist_n,
-                           velocity_n=velocity_n, alpha_eff=alpha_eff, score=score)
+                           velocity_n=velocity_n, alpha_eff=alpha_eff, score=score,
+                           n_admissible=n_admissible)
 
 
 def score_candidates(params: DWAParams, config: DWAConfig, state: RobotState,

@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxnav.dwa.dynamics import rollout, wrap_angle
-from jaxnav.dwa.scoring import CandidateScores, clearance_at, heading_target, score_candidates
+from jaxnav.dwa.scoring import (CandidateScores, clearance_at, heading_target, sample_times,
+                                score_candidates)
 from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import clip_to_window, window_bounds
 
@@ -37,28 +38,42 @@ def select_candidate(scores: CandidateScores) -> jax.Array:
 
 
 def recovery_control(config: DWAConfig, state: RobotState, target: jax.Array,
-                     world: StaticWorld, obstacles: Obstacles) -> jax.Array:
-    """The recovery control ``(v m/s, omega rad/s)``, shape=(2,), inside the dynamic window."""
+                     world: StaticWorld, obstacles: Obstacles) -> tuple[jax.Array, jax.Array]:
+    """The recovery control and its rollout's minimum clearance.
+
+    Returns ``(control, clearance)``: shape=(2,) ``(v m/s, omega rad/s)`` inside the dynamic
+    window, and shape=() m over the horizon under that control.
+    """
     pose = jnp.asarray(state.pose, jnp.float32)
     b = window_bounds(state.velocity, config)
     dx = target[0] - pose[0]
     dy = target[1] - pose[1]
     near = dx * dx + dy * dy < 1e-12
-    bearing = jnp.arctan2(jnp.where(near, jnp.sin(pose[2]), dy),
-                          jnp.where(near, jnp.cos(pose[2]), dx))
-    err = wrap_angle(bearing - pose[2])
-    rate = jnp.minimum(config.omega_max, jnp.sqrt(jnp.maximum(2.0 * config.alpha_max * jnp.abs(err), 1e-12)))
+    bearing = jnp.arctan2(jnp.where(near, 0.0, dy), jnp.where(near, 1.0, dx))
+    err = jnp.where(near, 0.0, wrap_angle(bearing - pose[2]))
+    rate = jnp.minimum(config.omega_max,
+                       jnp.sqrt(jnp.maximum(2.0 * config.alpha_max * jnp.abs(err), 1e-12)))
     omega = jnp.clip(jnp.sign(err) * rate, b.omega_lo, b.omega_hi)
     v_brake = jnp.clip(0.0, b.v_lo, b.v_hi)
+    steps, dt = config.horizon, config.dt
+    times = sample_times(dt, steps)
     if config.v_min >= 0:
-        return jnp.stack([v_brake, omega])
-    # Back off only if it moves away from what is close: compare one step of backing with staying.
-    t1 = jnp.full((1,), config.dt, jnp.float32)
-    back = rollout(pose, b.v_lo, omega, config.dt, 1)[0]
-    c_back = clearance_at(back[0:1], back[1:2], t1, config, world, obstacles)[0]
-    c_stay = clearance_at(pose[0:1], pose[1:2], t1, config, world, obstacles)[0]
-    v = jnp.where(c_back > c_stay, b.v_lo, v_brake)
-    return jnp.stack([v, omega])
+        v = v_brake
+        path = rollout(pose, v, omega, dt, steps)
+        return jnp.stack([v, omega]), jnp.min(
+            clearance_at(path[:, 0], path[:, 1], times, config, world, obstacles))
+    # Back off only if it moves away from what is close: compare one step of backing with
+    # staying, and roll out both candidate controls in the same (single) clearance evaluation.
+    back = rollout(pose, b.v_lo, omega, dt, steps)
+    brake = rollout(pose, v_brake, omega, dt, steps)
+    px = jnp.concatenate([back[:, 0], brake[:, 0], pose[0:1]])
+    py = jnp.concatenate([back[:, 1], brake[:, 1], pose[1:2]])
+    c = clearance_at(px, py, jnp.concatenate([times, times, times[:1]]), config, world,
+                     obstacles)
+    c_back, c_brake = c[:steps], c[steps:2 * steps]
+    backs = c_back[0] > c[-1]  # one period of backing vs. staying put, both at t = dt
+    v = jnp.where(backs, b.v_lo, v_brake)
+    return jnp.stack([v, omega]), jnp.where(backs, jnp.min(c_back), jnp.min(c_brake))
 
 
 def dwa_step(params: DWAParams, config: DWAConfig, state: RobotState, local_goal: jax.Array,
@@ -82,15 +97,11 @@ def dwa_step(params: DWAParams, config: DWAConfig, state: RobotState, local_goal
     """
     scores = score_candidates(params, config, state, local_goal, goal, world, obstacles)
     idx = select_candidate(scores)
-    n_admissible = jnp.sum(scores.admissible).astype(jnp.int32)
+    n_admissible = scores.n_admissible
     recovering = n_admissible == 0
 
     target = heading_target(config, local_goal, goal)
-    rec = recovery_control(config, state, target, world, obstacles)
-    rec_path = rollout(state.pose, rec[0], rec[1], config.dt, config.horizon)
-    times = config.dt * jnp.arange(1, config.horizon + 1, dtype=jnp.float32)
-    rec_clearance = jnp.min(clearance_at(rec_path[:, 0], rec_path[:, 1], times, config, world,
-                                         obstacles))
+    rec, rec_clearance = recovery_control(config, state, target, world, obstacles)
 
     control = jnp.where(recovering, rec, scores.controls[idx])
     control = clip_to_window(control, window_bounds(state.velocity, config))

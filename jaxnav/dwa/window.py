@@ -48,16 +48,11 @@ def window_bounds(velocity: jax.Array, config: DWAConfig) -> WindowBounds:
     return WindowBounds(v_lo, v_hi, w_lo, w_hi)
 
 
-def _samples(lo: jax.Array, hi: jax.Array, n: int) -> jax.Array:
-    if n == 1:
-        return (0.5 * (lo + hi))[None]
-    frac = np.arange(n, dtype=np.float32) / np.float32(n - 1)
-    # (1 - f) lo + f hi, exact at both ends, as a (1, 2) x (2, n) product: XLA materialises a
-    # dot's result, so the samples are computed once instead of inside every per-point loop that
-    # uses them. Interior samples may round one ulp past an end; callers that hand a control out
-    # clip it (see ``clip_to_window``).
-    basis = jnp.asarray(np.stack([1.0 - frac, frac]).astype(np.float32))
-    return jnp.dot(jnp.stack([lo, hi])[None, :], basis, precision=jax.lax.Precision.HIGHEST)[0]
+def _weights(n: int) -> np.ndarray:
+    """Rows ``(1 - f, f)`` for ``n`` evenly spaced ``f`` in [0, 1] (``f = 1/2`` when ``n = 1``):
+    sample ``i`` is ``(1 - f_i) lo + f_i hi``, exact at both ends."""
+    f = np.full(1, 0.5) if n == 1 else np.arange(n) / (n - 1)
+    return np.stack([1.0 - f, f]).astype(np.float32)
 
 
 def clip_to_window(control: jax.Array, bounds: WindowBounds) -> jax.Array:
@@ -68,16 +63,29 @@ def clip_to_window(control: jax.Array, bounds: WindowBounds) -> jax.Array:
 
 
 def window_axes(velocity: jax.Array, config: DWAConfig) -> tuple[jax.Array, jax.Array]:
-    """The sampled speeds, shape=(n_v,) m/s, and turn rates, shape=(n_omega,) rad/s."""
+    """The sampled speeds, shape=(n_v,) m/s, and turn rates, shape=(n_omega,) rad/s.
+
+    Interior samples may lie one float ulp outside the window (see :func:`clip_to_window`).
+    """
     b = window_bounds(velocity, config)
-    return _samples(b.v_lo, b.v_hi, config.n_v), _samples(b.omega_lo, b.omega_hi, config.n_omega)
+    nv, nw = config.n_v, config.n_omega
+    # Both axes as one (1, 4) x (4, nv + nw) product of the bounds with fixed weights: XLA
+    # materialises a dot's result, so the samples are computed once instead of inside every
+    # per-point loop that uses them (and one kernel serves both axes).
+    basis = np.zeros((4, nv + nw), np.float32)
+    basis[0:2, :nv] = _weights(nv)
+    basis[2:4, nv:] = _weights(nw)
+    bounds = jnp.stack([b.v_lo, b.v_hi, b.omega_lo, b.omega_hi])[None, :]
+    s = jnp.dot(bounds, jnp.asarray(basis), precision=jax.lax.Precision.HIGHEST)[0]
+    return s[:nv], s[nv:]
 
 
 def dynamic_window(velocity: jax.Array, config: DWAConfig) -> jax.Array:
     """Candidate controls, shape=(n_v * n_omega, 2), float32: ``(v m/s, omega rad/s)``, v-major."""
     b = window_bounds(velocity, config)
-    vs = jnp.clip(_samples(b.v_lo, b.v_hi, config.n_v), b.v_lo, b.v_hi)
-    ws = jnp.clip(_samples(b.omega_lo, b.omega_hi, config.n_omega), b.omega_lo, b.omega_hi)
+    vs, ws = window_axes(velocity, config)
+    vs = jnp.clip(vs, b.v_lo, b.v_hi)
+    ws = jnp.clip(ws, b.omega_lo, b.omega_hi)
     grid_v = jnp.broadcast_to(vs[:, None], (config.n_v, config.n_omega))
     grid_w = jnp.broadcast_to(ws[None, :], (config.n_v, config.n_omega))
     return jnp.stack([grid_v, grid_w], axis=-1).reshape(config.n_candidates, 2)
