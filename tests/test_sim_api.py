@@ -117,3 +117,16 @@ def test_second_call_with_the_same_shapes_does_not_recompile():
     n = simulate_batch_jit._cache_size()
     simulate([b], config=SMALL, keep_trajectory=False)
     assert simulate_batch_jit._cache_size() == n
+
+
+def test_chunks_give_the_same_results():
+    scns = [corridor(length=n, width=4, time_limit=t, name=f"c{n}",
+                     obstacles=[ObstacleSpec("linear", (3.0, 0.0), (0.0, 0.4), 0.3)])
+            for n, t in ((12, 4.0), (14, 5.0), (16, 3.0))]
+    whole = simulate(scns, config=SMALL)
+    chunked = simulate(scns, config=SMALL, chunk_size=2)  # two chunks, the last one padded
+    for a, b in zip(chunked, whole):
+        assert a["scenario"] == b["scenario"]
+        assert a["reason"] == b["reason"] and a["steps"] == b["steps"]
+        np.testing.assert_allclose(a["trajectory"], b["trajectory"], atol=1e-5)
+    assert len({len(r["trajectory"]) for r in whole}) == 3

@@ -47,7 +47,9 @@ def _draw_static(ax, result, scenario):
         ax.plot(kn[:, 0], kn[:, 1], "o", color="red", markersize=4.5, label="key nodes",
                 zorder=5)
     sx, sy, sth = scenario.start
-    ax.plot(sx, sy, marker=(3, 0, math.degrees(sth) - 90), color="tab:green", markersize=13,
+    # The y axis points down the screen, so a heading theta shows at -theta; a triangle marker
+    # rotated by a points at 90 + a degrees.
+    ax.plot(sx, sy, marker=(3, 0, -math.degrees(sth) - 90), color="tab:green", markersize=13,
             markeredgecolor="k", linestyle="none", label="start", zorder=6)
     ax.plot(*scenario.goal, "*", color="tab:orange", markersize=15, markeredgecolor="k",
             linestyle="none", label="goal", zorder=6)
