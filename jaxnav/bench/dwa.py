@@ -130,8 +130,11 @@ def numpy_dwa_step(params: dict, config: DWAConfig, pose, velocity, local_goal, 
         full = (2 * r + 1) ** 2
         blocked = occ[y0:y1, x0:x1].sum() + full - (x1 - x0) * (y1 - y0)
         alpha = alpha * np.exp(params["density_factor"] * (c.density_reference - blocked / full))
-    if not adm.any():
-        return np.array([np.clip(0.0, v_lo, v_hi), 0.0])
+    if not adm.any():  # recovery: brake, turn toward the target (back-off test omitted)
+        err = np.mod(np.arctan2(target[1] - pose[1], target[0] - pose[0]) - pose[2] + np.pi,
+                     2 * np.pi) - np.pi
+        rate = min(c.omega_max, np.sqrt(2 * c.alpha_max * abs(err)))
+        return np.array([np.clip(0.0, v_lo, v_hi), np.clip(np.sign(err) * rate, w_lo, w_hi)])
     norm = lambda a: a / a[adm].sum() if a[adm].sum() > 0 else np.zeros_like(a)
     score = alpha * norm(heading) + params["delta"] * norm(dist) + params["gamma"] * norm(vel_t)
     i = np.argmax(np.where(adm, score, -np.inf))
@@ -169,7 +172,12 @@ def _device_name() -> str:
 
 
 def run_dwa_bench(batches=DEFAULT_BATCHES, quick: bool = False) -> dict:
-    """Measure the standard DWA step; see the module docstring. ``quick`` shortens the timing."""
+    """Measure the standard DWA step; see the module docstring. ``quick`` shortens the timing.
+
+    The machine's load average before and after is part of the result: on a shared machine the
+    wall-clock figures are only as good as the cores that were free.
+    """
+    load_before = os.getloadavg()
     config = DWAConfig.improved()
     params = DWAParams.default()
     grid = rack_map()
@@ -212,6 +220,8 @@ def run_dwa_bench(batches=DEFAULT_BATCHES, quick: bool = False) -> dict:
 
     np_s = _median_time(np_step, min_reps=n_np, min_seconds=min_seconds)
     return {"rows": rows, "numpy_points_per_s": points / np_s, "numpy_step_ms": 1e3 * np_s,
+            "latency_ms": next((r["step_ms"] for r in rows if r["batch"] == 1), None),
+            "load_avg": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
             "device": _device_name(), "candidates": config.n_candidates,
             "horizon": config.horizon, "obstacles": config.max_obstacles,
             "map": f"{grid.width}x{grid.height} cells at {grid.resolution} m"}
@@ -237,6 +247,9 @@ def format_dwa_table(result: dict) -> str:
     if "numpy_step_ms" in result:
         np_line += f", {result['numpy_step_ms']:.3f} ms per step"
     lines += ["", np_line]
+    if "load_avg" in result:
+        lines.append(f"1-minute load average before/after: {result['load_avg'][0]} / "
+                     f"{result['load_avg'][1]} (on {os.cpu_count()} cores)")
     return "\n".join(lines)
 
 

@@ -1,10 +1,17 @@
 """One DWA control step for one robot: score the window, pick the best admissible candidate, or
 recover when there is none.
 
-The library never jits; the caller does, once per shape::
+The library never jits; the caller does, once per shape (``config`` is static)::
 
-    step = jax.jit(dwa_step, static_argnames="config")
-    out = jax.vmap(step, in_axes=(None, None, 0, 0, 0, None, 0))(params, config, states, ...)
+    step = jax.jit(dwa_step, static_argnames="config")          # one robot
+    many = jax.jit(jax.vmap(dwa_step, in_axes=(None, None, 0, 0, 0, None, 0)),
+                   static_argnums=1)                             # a batch of robots, one map
+    out = many(params, config, states, local_goals, goals, world, obstacles)
+
+and ``in_axes=(0, None, ...)`` sweeps a batch of :class:`DWAParams`.
+
+The predicted clearance reported is that of the chosen candidate's rollout, or in recovery that
+of the recovery control held over the horizon.
 
 **Recovery** (nav2-style, when no candidate is admissible; defined everywhere, never NaN): brake
 at maximum deceleration and turn in place toward the heading target, ``omega`` approaching the
@@ -22,8 +29,13 @@ import jax
 import jax.numpy as jnp
 
 from jaxnav.dwa.dynamics import rollout, wrap_angle
-from jaxnav.dwa.scoring import (CandidateScores, clearance_at, heading_target, sample_times,
-                                score_candidates)
+from jaxnav.dwa.scoring import (
+    CandidateScores,
+    clearance_at,
+    heading_target,
+    sample_times,
+    score_candidates,
+)
 from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import clip_to_window, window_bounds
 
