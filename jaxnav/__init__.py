@@ -17,6 +17,10 @@ __version__ = "0.1.0"
 _LAZY = {
     "simulate": "jaxnav.sim", "load_scenario": "jaxnav.sim", "Scenario": "jaxnav.sim",
     "save_scenario": "jaxnav.sim", "generate_scenarios": "jaxnav.sim",
+    "write_scenarios": "jaxnav.sim", "ObstacleSpec": "jaxnav.sim",
+    "scenario_from_dict": "jaxnav.sim", "scenario_to_dict": "jaxnav.sim",
+    "plot_episode": "jaxnav.viz.episode", "animate_episode": "jaxnav.viz.episode",
+    "plot_plans": "jaxnav.viz.paths",
     "DWAParams": "jaxnav.dwa", "DWAConfig": "jaxnav.dwa",
     "run_sweep": "jaxnav.sweep", "load_results": "jaxnav.sweep",
     "load_sweep_config": "jaxnav.sweep", "load_params_file": "jaxnav.params",

@@ -194,10 +194,8 @@ def _numbered(path: Path, i: int, n: int) -> Path:
 
 
 def cmd_simulate(args) -> int:
-    from jaxnav.sim import load_scenario, pipelines, simulate
-    if args.planner not in pipelines():
-        raise UsageError(f"unknown planner {args.planner!r}; available: "
-                         f"{', '.join(pipelines())}", field="--planner")
+    from jaxnav.sim import get_pipeline, load_scenario, simulate
+    get_pipeline(args.planner)  # fail on an unknown planner before reading any file
     params = None
     if args.params is not None:
         from jaxnav.params import load_params_file
