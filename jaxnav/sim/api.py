@@ -86,6 +86,8 @@ def pipelines() -> list[str]:
 
 
 def get_pipeline(name: str) -> Pipeline:
+    if name not in _PIPELINES and name in _PLANNED:
+        import jaxnav.baselines  # noqa: F401  (registers the paper's comparison pipelines)
     if name in _PIPELINES:
         return _PIPELINES[name]
     if name in _PLANNED:
