@@ -234,6 +234,15 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------- reproduce
+def cmd_reproduce(args) -> int:
+    from jaxnav.reproduce import run_reproduce
+    out = Path(args.out)
+    run_reproduce(out, quick=args.quick, seed=args.seed)
+    print(f"jaxnav reproduce: report at {out / 'report.md'}", file=sys.stderr)
+    return 0
+
+
 # ---------------------------------------------------------------------------------- demo
 def cmd_demo(args) -> int:
     from jaxnav.demo import run_demo
@@ -313,6 +322,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PNG of the run (numbered _000, _001... for several scenarios)")
     s.add_argument("--gif", type=Path, default=None, help="animated GIF of the run")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("reproduce", help="the paper's tables and figures, ours beside theirs",
+                       description="Run the paper's experiments (Tables 1, 2, 1-2, Figs. 9-10, "
+                       "robustness, ablation) on seeded random maps and write report.md, CSVs "
+                       "and figures.")
+    s.add_argument("--out", type=Path, default=Path("out/reproduce"),
+                   help="output folder (default out/reproduce)")
+    s.add_argument("--quick", action="store_true", help="few maps per table (minutes)")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",
                        description="Run a parameter sweep defined in a TOML file (see sweeps/). "

@@ -85,6 +85,6 @@ def test_generate_maps_reproducible(tmp_path):
 
 
 def test_help_for_every_command():
-    for cmd in ("plan", "scen", "simulate", "generate", "sweep", "bench", "demo"):
+    for cmd in ("plan", "scen", "simulate", "generate", "reproduce", "sweep", "bench", "demo"):
         rc, out, _ = run_cli(cmd, "--help")
         assert rc == 0 and "usage" in out.lower()
