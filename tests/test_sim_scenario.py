@@ -143,7 +143,7 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("path,value,field,words", BAD, ids=[f"{b[0]}={b[1]!r}" for b in BAD])
+@pytest.mark.parametrize("path,value,field,words", BAD, ids=[f"{b[0]}={'<deleted>' if b[1] is DELETE else repr(b[1])}" for b in BAD])
 def test_bad_file_names_file_and_field(tmp_path, path, value, field, words):
     d = copy.deepcopy(GOOD)
     if path == "start.x" and value == 4.5:
