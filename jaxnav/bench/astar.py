@@ -29,25 +29,21 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import time
 
-import numba
 import numpy as np
 
 from jaxnav.astar import AStarConfig, plan, plan_many
 from jaxnav.astar.planner import default_workers
 from jaxnav.grid import Grid
+from jaxnav.reproduce.astar50 import paired_runs
+from jaxnav.reproduce.machine import load_average as _load
+from jaxnav.reproduce.machine import machine as _machine
+from jaxnav.reproduce.paper import PAPER_CHANGES, PAPER_GROUPS
 
-#: Paper Table 1 start/goal groups, 1-based (x, y) as printed.
-PAPER_GROUPS = (((2, 2), (18, 20)), ((16, 30), (49, 47)), ((26, 2), (48, 48)),
-                ((38, 49), (3, 3)), ((3, 48), (48, 2)))
-#: Paper section IV.A: improved vs traditional, relative change of the five-group means.
-PAPER_CHANGES = {"plan_time_s": -17.2, "turns": -49.4, "turn_angle_deg": -73.8, "length": -2.0,
-                 "expanded": -61.5, "expanded_cells": -61.5}
 #: ``expanded`` counts search states (with the kinematic constraint a cell once per incoming
 #: heading); ``expanded_cells`` counts distinct grid cells, the paper's "search space" (Fig. 6).
 METRICS = ("expanded", "expanded_cells", "length", "turns", "turn_angle_deg", "min_clearance",
@@ -77,26 +73,6 @@ def _pyastar():
     except ImportError:
         return None
     return pyastar2d
-
-
-def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} (numba {numba.__version__})"
-
-
-def _load():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 def _median(xs):
@@ -201,25 +177,16 @@ def movingai_queries(stride: int = 1):
 
 # ---------------------------------------------------------------------------------- paper 50x50
 def _paper_runs(configs: dict, n_maps: int, density: float, seed: int, reps: int = 3) -> dict:
-    groups = [((a[0] - 1, a[1] - 1), (b[0] - 1, b[1] - 1)) for a, b in PAPER_GROUPS]
-    keep = [c for pair in groups for c in pair]
+    """Queries that every config solves, as ``rows[name]`` arrays ``(n, len(METRICS))``."""
+    queries = paired_runs(configs, n_maps, density, seed, reps=reps)
     rows = {n: [] for n in configs}
-    attempted = 0
-    warm = _uniform(50, 50, density, seed * 1000, keep_free=keep)
-    for c in configs.values():  # compile every kernel signature outside the timing
-        plan(warm, groups[0][0], groups[0][1], c)
-    for i in range(n_maps):
-        grid = _uniform(50, 50, density, seed * 1000 + i, keep_free=keep)
-        for s, g in groups:
-            attempted += 1
-            # fastest of `reps` runs: the planners are deterministic, only the time varies
-            res = {n: min((plan(grid, s, g, c) for _ in range(reps)),
-                          key=lambda r: r.plan_time_s) for n, c in configs.items()}
-            if all(r.found for r in res.values()):
-                for n, r in res.items():
-                    rows[n].append([getattr(r, m) for m in METRICS])
-    return {"attempted": attempted, "rows": {n: np.array(v, dtype=float).reshape(-1, len(METRICS))
-                                             for n, v in rows.items()}}
+    for q in queries:
+        if q.all_found():
+            for n, r in q.results.items():
+                rows[n].append([getattr(r, m) for m in METRICS])
+    return {"attempted": len(queries),
+            "rows": {n: np.array(v, dtype=float).reshape(-1, len(METRICS))
+                     for n, v in rows.items()}}
 
 
 def _summary(rows: np.ndarray) -> dict:
