@@ -67,7 +67,7 @@ class ReproduceSizes:
         timing_rerun: simulate every batch twice and report the second (compiled) run's times.
     """
 
-    maps_per_group: int = 50
+    maps_per_group: int = 100
     density: float = 0.2
     sensitivity_densities: tuple = (0.1, 0.15, 0.2, 0.25, 0.3)
     keep_radius: int = 1

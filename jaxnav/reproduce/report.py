@@ -221,8 +221,11 @@ def _density_section(rows, sz) -> list[str]:
 
 def _table1_section(t1, extra, sz) -> list[str]:
     L = ["## Table 1: improved vs traditional A* (50x50, 1 m cells)", "",
-         (f"{sz.maps_per_group} seeded uniform random maps at {sz.density:.0%} obstacles (the "
-         "density the paper's Figs. 5-6 show; its maps are not published), each used for the "
+         (f"{sz.maps_per_group} seeded uniform random maps at {sz.density:.0%} obstacles "
+         "(the paper's maps are not published; its figures show roughly 20-30 % single-cell "
+         "obstacles and we take the low end because its traditional A* lengths of groups 1-3 "
+         "are the obstacle-free octile distances, i.e. sparse maps; other densities below), "
+         "each used for the "
          "paper's five start/goal groups (1-based (2,2)/(18,20), (16,30)/(49,47), (26,2)/(48,48), "
          "(38,49)/(3,3), (3,48)/(48,2); 0-based in the CSV), with every cell within "
          f"{sz.keep_radius} of a start or goal kept free. Traditional A*: 8-connected, corner "
@@ -358,7 +361,7 @@ def _table1_2_section(t12) -> list[str]:
         rows.append([r["planner"], f"{r['successes']}/{r['episodes']}",
                      rate(r.get("success_rate")), rate(r.get("collision_rate")),
                      pm(r.get("plan_time_ms_mean"), r.get("plan_time_ms_std"), 2),
-                     pct(r.get("plan_time_vs_improved_pct")),
+                     pct(r.get("plan_time_ms_vs_improved_pct")),
                      pm(r.get("path_length_m_mean"), r.get("path_length_m_std"), 2),
                      f(r.get("path_length_paired_m_mean"), 2)
                      + f" ({r.get('paired_success')})",
@@ -482,9 +485,16 @@ def _differs_section(tables, extra, meta) -> list[str]:
              f"random maps at {sz.density:.0%} and many seeded scenarios and report means with "
              "spread, so a per-group number of ours is an average over maps, not the paper's "
              "single instance. The paper's traditional A* lengths of groups 1-3 (24.63, 40.04, "
-             "55.11 m) are exactly the obstacle-free octile distances, i.e. its maps left the "
-             "straight 8-connected corridor open; on uniform random maps that happens less the "
-             "denser the map (`trad/octile` in the density table).")
+             "55.11 m) are exactly the obstacle-free octile distances and groups 4-5 are 3 % and "
+             "11 % above them; on our uniform random maps traditional A*, which may cut "
+             "corners, stays within "
+             + ", ".join(f"{100 * (r['traditional_over_octile'] - 1):.1f} %"
+                         for r in dens if _ok(r["traditional_over_octile"]))
+             + " of the octile distance at "
+             + ", ".join(f"{r['density']:.0%}" for r in dens if _ok(r["traditional_over_octile"]))
+             + " obstacles, so the paper's maps block the diagonal more than single random cells "
+             "do (larger or clustered obstacles) and its baseline paths detour more: room that "
+             "improved A* can win back and our maps do not offer.")
     lt = c.get("length_m_mean")
     if _ok(lt):
         parts = []
@@ -530,9 +540,9 @@ def _differs_section(tables, extra, meta) -> list[str]:
         L.append(f"- **Turns and turn angle.** {pct(tu)} turns and {pct(ta)} cumulative turn "
                  "angle on average (paper -49.4 % and -73.8 %). Without smoothing the improved "
                  f"planner makes {pct(sm.get('turns_vs_improved_pct'))} turns vs with it: "
-                 "smoothing is what removes turns, but on our maps its safety distance "
-                 f"(D = 0.8 cell from every blocked cell centre) rarely allows long segments, "
-                 "while traditional A*'s corner-cutting diagonals are straight. The paper's "
+                 "smoothing is what removes turns, and a smoothed segment must keep D = 0.8 "
+                 "cell from every blocked cell centre, while traditional A* runs straight "
+                 "diagonals through corner gaps that improved A* may not use. The paper's "
                  "turn-angle average is the change of its five-group total, not the mean of its "
                  "per-group changes (-75.6 %); we give both averages.")
     p2 = _find(t2, algorithm="change_pct_improved_vs_traditional", basis="paired_success")
@@ -553,6 +563,23 @@ def _differs_section(tables, extra, meta) -> list[str]:
              "differs; the row `traditional dwa on improved astar` is the paper's exact setup. "
              "The paper's 67 \"path nodes\" (equal for both) fit the shared global path; we "
              "report global path cells, key nodes and trajectory points.")
+    si = s2["improved"]
+    if _ok(si.get("success_rate")) and si["success_rate"] < 0.5:
+        fi = meta.get("figure", {})
+        L.append(f"- **The simulated robot mostly does not arrive.** In this build the improved "
+                 f"A* + DWA reaches the goal in {rate(si.get('success_rate'))} of the Table 2 "
+                 f"episodes (collision {rate(si.get('collision_rate'))}, stuck "
+                 f"{rate(si.get('stuck_rate'))}, timeout {rate(si.get('timeout_rate'))}); even "
+                 "without moving obstacles the Figs. 9-10 map's run "
+                 + ("reached" if fi.get("obstacle_free_success") else "did not reach")
+                 + " the goal. The paper's 1 m cells leave a 0.3 m robot 0.2 m on each side "
+                 "of a one-cell aisle, tight for a DWA at the paper's limits (20 deg/s, "
+                 "50 deg/s^2); the episode rows say whether runs end stuck, in contact or out "
+                 "of time. The DWA comparisons here "
+                 "(Table 2, Table 1-2, robustness, DWA ablation) therefore describe failures "
+                 "more than the paper's successful runs, and their paired metrics cover few or "
+                 "no episodes. They are what this simulator measures, not a reproduction of the "
+                 "paper's DWA numbers.")
     t12 = {r["planner"]: r for r in tables["table1_2.csv"]}
     missing = [p for p, r in t12.items() if r["status"] != "ok"]
     text = ("- **Table 1-2.** The paper's Table 1-2 is not in its text; we compare with the two "
@@ -563,11 +590,13 @@ def _differs_section(tables, extra, meta) -> list[str]:
                  f"{'; '.join(t12[p]['status'] for p in missing)} in this build, so those rows "
                  "are empty.")
     imp = t12.get("improved", {})
-    for p, key, claim in (("rrt-dwa", "plan_time_vs_improved_pct", "+24 %"),
-                          ("astar-apf", "path_length_paired_vs_improved_pct", "+4.7 %")):
+    for p, key, what, claim in (
+            ("rrt-dwa", "plan_time_ms_vs_improved_pct", "planning time", "+24 %"),
+            ("astar-apf", "path_length_paired_m_vs_improved_pct", "path length (paired)",
+             "+4.7 %")):
         r = t12.get(p, {})
         if r.get("status") == "ok" and imp.get("status") == "ok":
-            text += (f" {p}: {pct(r.get(key))} vs improved (paper {claim}), success "
+            text += (f" {p}: {what} {pct(r.get(key))} vs improved (paper {claim}), success "
                      f"{rate(r.get('success_rate'))} vs {rate(imp.get('success_rate'))}.")
     L.append(text)
     rob = tables["robustness.csv"]
@@ -587,12 +616,11 @@ def _differs_section(tables, extra, meta) -> list[str]:
                  f"collision rate per speed is up to {rate(max(cols) if cols else math.nan)}: "
                  f"the paper's '>= 0.3 m even at +50 %' "
                  + ("holds on our scenarios." if holds else
-                    "does not hold for every scenario. The paper shows one scenario; over many "
-                    "seeded ones, with obstacles timed to meet the robot head-on or across its "
-                    "path, some encounters leave no room to keep 0.3 m at the paper's limits "
-                    "(1 m/s, 0.2 m/s^2, 20 deg/s, 50 deg/s^2) in 1 m aisles, and an obstacle "
-                    "that keeps coming (obstacles ignore the robot, DESIGN §4) can reach a "
-                    "robot that has stopped."))
+                    "does not hold on every one of our scenarios. The paper shows one scenario; "
+                    "ours are many seeded encounters timed to meet the robot head-on or across "
+                    "its path, at the paper's robot limits (1 m/s, 0.2 m/s^2, 20 deg/s, "
+                    "50 deg/s^2), and the obstacles do not give way (their motion is fixed by "
+                    "the scenario, DESIGN §4), so a robot that stops can still be reached."))
     none_, pred = dabl.get("none", {}), dabl.get("predict_obstacles", {})
     if none_ and pred:
         L.append(f"- **DWA improvements.** Without obstacle prediction the collision rate is "
