@@ -52,8 +52,25 @@ def plan_comparison(out: Path, seed: int = 0) -> dict:
     return {"png": png, "table": out / "astar_metrics.md"}
 
 
-def run_demo(out: Path) -> None:
+def run_demo(out: Path, *, reproduce: bool = True, sweep: bool = True) -> dict:
+    """A* comparison, then the paper's experiments (quick) and a small sweep."""
     out.mkdir(parents=True, exist_ok=True)
-    _say("planning traditional and improved A* on a generated warehouse map ...")
+    _say("1/3 planning traditional and improved A* on a generated warehouse map ...")
     files = plan_comparison(out)
-    _say(f"done. Figure: {files['png']}  Metrics: {files['table']}  (all output in {out}/)")
+    if reproduce:
+        from jaxnav.reproduce import run_reproduce
+        _say("2/3 reproducing the paper's experiments (quick settings) ...")
+        run_reproduce(out / "reproduce", quick=True, seed=0)
+        files["report"] = out / "reproduce" / "report.md"
+    if sweep:
+        from jaxnav.sweep import run_sweep
+        _say("3/3 a small sweep over alpha (sweeps/smoke.toml) ...")
+        smoke = Path(__file__).resolve().parent.parent / "sweeps" / "smoke.toml"
+        if smoke.is_file():
+            res = run_sweep(smoke, out / "sweep", resume=(out / "sweep").exists())
+            files["best"] = res.out_dir / "best.json"
+            files["summary"] = res.out_dir / "summary.csv"
+    _say("done. Output in " + f"{out}/:")
+    for name, path in files.items():
+        _say(f"  {name:8s} {path}")
+    return files
