@@ -56,7 +56,7 @@ def _without_timing(header, rows):
 @pytest.mark.slow
 def test_every_file_is_written(runs):
     (a, ra), _ = runs
-    for name in ("report.md", *CSV_FILES, *FIGURES, *(f"fig5_group{k}.png" for k in range(1, 6))):
+    for name in ("report.md", "summary.json", *CSV_FILES, *FIGURES, *(f"fig5_group{k}.png" for k in range(1, 6))):
         p = a / name
         assert p.is_file() and p.stat().st_size > 0, name
         assert name in ra["files"], name
@@ -191,6 +191,11 @@ def test_report_has_the_papers_numbers_and_the_differs_section(runs):
     assert text.count("](fig") >= 4  # figures embedded
     h = ra["headline"]
     assert set(h["table1_mean_change_pct"]) >= {"length_m", "turns", "expanded_cells"}
+    import json
+    raw = (a / "summary.json").read_text()
+    assert "NaN" not in raw and "Infinity" not in raw  # strict JSON
+    summary = json.loads(raw)
+    assert summary["seeds"]["seed"] == 3 and summary["counts"]["table2_scenarios"] == 2
 
 
 # ---------------------------------------------------------------------------------- helpers

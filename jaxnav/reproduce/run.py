@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
 import os
 import platform
 import sys
@@ -45,8 +48,10 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
     and an ablation of every improvement, ours beside the paper's numbers.
 
     Args:
-        out_dir: folder to write into (created): ``report.md``, ``table1.csv``, ``table2.csv``,
-            ``table1_2.csv``, ``ablation.csv``, ``robustness.csv``, PNG figures and GIFs.
+        out_dir: folder to write into (created): ``report.md``, ``summary.json`` (headline
+            numbers, counts, seeds, machine, wall time), ``table1.csv``, ``table2.csv``,
+            ``table1_2.csv``, ``ablation.csv``, ``robustness.csv``, ``table1_density.csv``,
+            PNG figures and GIFs (Figs. 9-10).
         quick: small counts (:meth:`ReproduceSizes.quick`, ~2-3 minutes on 2 cores) instead of
             the full ones (:meth:`ReproduceSizes.full`).
         seed: every input (maps, scenarios, obstacles, bootstrap) derives from it
@@ -152,7 +157,7 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
               "robustness.csv": rob_rows, "table1_density.csv": t1_dens}
     for name, rows in tables.items():
         report.write_csv(rows, out / name)
-    files = list(CSV_FILES) + files
+    files = ["report.md", "summary.json", *CSV_FILES, *files]
     meta["machine"]["load_average_end"] = load_average()
     meta["wall_s"] = time.perf_counter() - t_start
     meta["mismatches"] = mismatches
@@ -161,8 +166,23 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
                       "table1_2_scenarios": len(t12_scn), "robustness_scenarios": len(rob)}
     text = report.render(tables, t1_extra, meta, files)
     (out / "report.md").write_text(text)
-    files.insert(0, "report.md")
     wall = time.perf_counter() - t_start
+    head = report.headline(tables, t1_extra)
+    summary = {"quick": quick, "seeds": seeds.as_dict(), "sizes": dataclasses.asdict(sz),
+               "counts": meta["counts"], "machine": meta["machine"], "wall_s": wall,
+               "mismatches": mismatches, "headline": head}
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=1) + "\n")
     log(f"done in {wall:.1f} s: {len(files)} files in {out}")
     return {"out_dir": str(out), "files": files, "sizes": sz, "seeds": seeds.as_dict(),
-            "wall_s": wall, "headline": report.headline(tables, t1_extra), "tables": tables}
+            "wall_s": wall, "headline": head, "tables": tables}
+
+
+def _json_safe(x):
+    """NaN / inf as None, tuples as lists (strict JSON)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
