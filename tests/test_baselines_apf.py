@@ -281,3 +281,23 @@ def test_goal_behind_a_wall_stops_without_collision():
     assert bool(out.stuck[0])
     assert float(out.min_static_clearance[0]) > 0.0
     assert np.max(tr[:, 1]) < 6.0 - CFG.robot_radius  # never past the wall's face
+
+
+def test_braking_cap_looks_along_the_arc():
+    """Driving along a wall 0.45 m away: straight on is free; the arc turning into the wall is
+    blocked where the disc's clearance first drops below the margin (NumPy on the same arc)."""
+    from jaxnav.baselines.apf import _free_distance
+    world = wall_world()  # wall face at x = 0.5 m
+    pose = jnp.asarray([0.5 + CFG.robot_radius + 0.45, 1.0, math.pi / 2], jnp.float32)  # +y
+    none = obstacles(mask=(False, False))
+    straight = _free_distance(APF, CFG, pose, jnp.float32(0.0), world, none, 64)
+    assert math.isinf(float(straight))
+    away = float(_free_distance(APF, CFG, pose, jnp.float32(-1.0), world, none, 64))
+    assert math.isinf(away)  # turning away from the wall (heading decreases towards +x)
+    d = float(_free_distance(APF, CFG, pose, jnp.float32(1.0), world, none, 64))
+    reach = CFG.v_max ** 2 / (2 * CFG.a_max) + CFG.v_max * CFG.dt
+    s = np.linspace(0.0, reach, 65)
+    x = float(pose[0]) - 1.0 + np.cos(s)  # the unit circle about (x0 - 1, y0), from +y to -x
+    clear = x - 0.5 - CFG.robot_radius
+    first = np.argmax(clear[1:] < float(APF.stop_margin))
+    assert 0.5 < d == pytest.approx(s[first], abs=1e-4)

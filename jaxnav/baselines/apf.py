@@ -47,9 +47,11 @@ signature and unicycle limits so that the two are interchangeable in the episode
   Not for the final goal: the episode ends on entering its tolerance, with no leg after it;
 - a braking cap (not in Khatib's point-mass form, but needed by any reactive controller with the
   paper's 0.2 m/s^2 deceleration): ``v_des <= sqrt(2 a_max d_free)``, ``d_free`` the free
-  distance along the current heading before the disc's clearance falls below ``stop_margin``
-  (while getting closer than it already is; ``ray_samples`` points up to the braking distance at
-  ``v_max``, static map and sensed obstacles where they are now);
+  distance along the arc about to be driven (curvature ``omega_des / v``, ``v`` the current
+  speed, at least 0.05 m/s) before the disc's clearance falls below ``stop_margin`` (while
+  getting closer than it already is; ``ray_samples`` points up to the braking distance at
+  ``v_max``, static map and sensed obstacles where they are now). Along the heading alone, a
+  robot turning at the rate limit grazed rack corners beside it;
 - finally ``(v_des, omega_des)`` is clipped into the dynamic window
   (:func:`jaxnav.dwa.window_bounds`: velocity and acceleration limits over one period).
 
@@ -72,7 +74,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxnav.dwa.dynamics import rollout, wrap_angle
+from jaxnav.dwa.dynamics import chord_xy, rollout, wrap_angle
 from jaxnav.dwa.scoring import clearance_at, sample_times
 from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import clip_to_window, window_bounds
@@ -82,6 +84,9 @@ from jaxnav.errors import ConfigError
 _TINY2 = 1.0e-12
 #: Masked obstacle slots are parked this far away (m).
 _FAR = 1.0e6
+#: m/s: below this speed the braking-cap arc is that of this speed (a turn in place would make
+#: its curvature infinite).
+_ARC_MIN_SPEED = 0.05
 
 
 class APFParams(NamedTuple):
@@ -254,13 +259,16 @@ def apf_forces(apf: APFParams, config: DWAConfig, xy: jax.Array, local_goal: jax
     return APFForces(f_att, f_static, f_dyn, f_att + f_static + f_dyn)
 
 
-def _free_distance(apf: APFParams, config: DWAConfig, pose, world, obstacles, n: int):
-    """Free distance (m) along the heading before the disc's clearance drops below
-    ``stop_margin`` while decreasing; ``inf`` when the ray (braking distance at v_max) is clear."""
+def _free_distance(apf: APFParams, config: DWAConfig, pose, curvature, world, obstacles,
+                   n: int):
+    """Free distance (m) along the arc of ``curvature`` (1/m) from ``pose`` before the disc's
+    clearance drops below ``stop_margin`` while decreasing; ``inf`` when the arc (as long as the
+    braking distance at v_max) is clear."""
     reach = config.v_max ** 2 / (2.0 * config.a_max) + config.v_max * config.dt
     s = jnp.linspace(0.0, reach, n + 1, dtype=jnp.float32)  # shape=(n+1,), m
-    px = pose[0] + s * jnp.cos(pose[2])
-    py = pose[1] + s * jnp.sin(pose[2])
+    cx, cy = chord_xy(pose[2], curvature, s)  # arc length plays the time at unit speed
+    px = pose[0] + cx
+    py = pose[1] + cy
     dist, _ = interpolated_distance(jnp.stack([px, py], axis=-1), world)
     pos = jnp.where(obstacles.mask[:, None], jnp.asarray(obstacles.position, jnp.float32), _FAR)
     rad = jnp.where(obstacles.mask, jnp.asarray(obstacles.radius, jnp.float32), 0.0)
@@ -312,7 +320,9 @@ def apf_control(apf: APFParams, config: DWAConfig, state: RobotState, local_goal
     v_arrive = jnp.sqrt(apf.node_speed ** 2 + 2.0 * config.a_max
                         * jnp.maximum(d_goal - switch_distance, 0.0))
     v = jnp.where(final, v, jnp.minimum(v, v_arrive))
-    d_free = _free_distance(apf, config, pose, world, obstacles, ray_samples)
+    # The arc the robot is about to drive: its speed now, the turn rate it asks for.
+    curvature = omega / jnp.maximum(v_now, _ARC_MIN_SPEED)
+    d_free = _free_distance(apf, config, pose, curvature, world, obstacles, ray_samples)
     v = jnp.minimum(v, jnp.sqrt(2.0 * config.a_max * jnp.minimum(d_free, 1e6)))
     control = clip_to_window(jnp.stack([v, omega]), window_bounds(state.velocity, config))
     return control, forces
