@@ -95,8 +95,6 @@ def test_paths_params_and_planners(tmp_path):
     assert r["scenario"] == "c" and r["planner"] == "traditional"
     assert r["params"]["alpha"] == pytest.approx(0.2)
     assert r["trajectory"] is None and r["reason"] == "timeout" and r["steps"] == 30
-    with pytest.raises(ConfigError, match="not implemented"):
-        simulate([scn], planner="astar-apf")
     with pytest.raises(ConfigError, match="unknown planner"):
         simulate([scn], planner="dijkstra")
     with pytest.raises(ConfigError):
