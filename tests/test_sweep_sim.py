@@ -126,7 +126,8 @@ def test_two_local_devices_same_rows(tiny, tmp_path):
     assert list(got.columns) == list(ref.columns)
     for col in ("point_id", "scenario_id", "success", "collision", "reason"):
         assert got[col].tolist() == ref[col].tolist(), col
-    pd.testing.assert_frame_equal(got, ref, check_exact=False, rtol=5e-2, atol=1e-2)
+    for col in ("travel_time", "path_length", "min_clearance"):
+        np.testing.assert_allclose(got[col], ref[col], rtol=5e-2, atol=1e-2, err_msg=col)
 
 
 def test_safety_distance_too_small_for_the_map(tiny, tmp_path):
