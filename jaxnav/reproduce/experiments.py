@@ -548,28 +548,71 @@ def table1_2_scenarios(sizes: ReproduceSizes, seeds: Seeds, log: Log = _quiet) -
     return out
 
 
-def table2_scenarios(sizes: ReproduceSizes, seeds: Seeds) -> list:
+def overlaps_start(scenario) -> bool:
+    """Whether a dynamic obstacle appears overlapping the robot's start disc (a degenerate
+    scenario: the robot is hit before it can move)."""
+    x, y = scenario.start[:2]
+    r = scenario.robot_radius
+    for o in scenario.obstacles:
+        p = o.position_at(o.appear_at)
+        if math.hypot(p[0] - x, p[1] - y) < o.radius + r:
+            return True
+    return False
+
+
+def _valid_prefix(make, count: int) -> tuple[list[int], int]:
+    """Indices of the first ``count`` scenarios that ``make(n)`` (the first ``n`` generated, a
+    prefix-stable family) yields without :func:`overlaps_start` in any of its variants, and
+    how many were skipped. ``make(n)`` returns a list of variant lists."""
+    n = count + max(2, count // 5)
+    while True:
+        variants = make(n)
+        ok = [i for i in range(n) if not any(overlaps_start(v[i]) for v in variants)]
+        if len(ok) >= count or n > 4 * count + 20:
+            keep = ok[:count]
+            return keep, (keep[-1] + 1 - len(keep)) if keep else n
+        n *= 2
+
+
+def table2_scenarios(sizes: ReproduceSizes, seeds: Seeds) -> tuple[list, int]:
     """20x20 maps (1 m cells, 20 % obstacles) with 1-4 moving obstacles that meet the planned
-    path after planning: :func:`jaxnav.sim.generate_scenarios` with its defaults."""
+    path after planning: :func:`jaxnav.sim.generate_scenarios` with its defaults, less any
+    whose obstacle appears on the robot's start (returned: the scenarios, how many skipped)."""
     from jaxnav.sim import generate_scenarios
-    return [s.with_(name=f"t2-{k:03d}") for k, s in enumerate(
-        generate_scenarios("uniform", sizes.dwa_scenarios, seeds.table2))]
+    cache = {}
+
+    def make(n):
+        cache[n] = generate_scenarios("uniform", n, seeds.table2)
+        return [cache[n]]
+    keep, skipped = _valid_prefix(make, sizes.dwa_scenarios)
+    scns = cache[max(cache)]
+    return [scns[i].with_(name=f"t2-{i:03d}") for i in keep], skipped
 
 
-def robustness_scenarios(sizes: ReproduceSizes, seeds: Seeds) -> list[tuple[float, float, object]]:
+def robustness_scenarios(sizes: ReproduceSizes, seeds: Seeds
+                         ) -> tuple[list[tuple[float, float, object]], int]:
     """``(speed, factor, scenario)``: for every speed v, ``robustness_per_speed`` generated
     scenarios with two obstacles at exactly v m/s, and the same scenarios (same maps, starts,
-    goals, meeting points and times, motions, radii) with the obstacles at 1.5 v."""
+    goals, meeting points and times, motions, radii) with the obstacles at 1.5 v; scenarios
+    where an obstacle appears on the robot's start at either speed are skipped (returned: the
+    triples, how many skipped in all)."""
     from jaxnav.sim import generate_scenarios
-    out = []
+    out, skipped_all = [], 0
     for v in sizes.speeds:
-        for factor in (1.0, 1.5):
-            sp = round(v * factor, 6)
-            scns = generate_scenarios("uniform", sizes.robustness_per_speed, seeds.robustness,
-                                      speed=(sp, sp), n_obstacles=(2, 2))
-            out += [(float(v), factor, s.with_(name=f"rob-v{v:.2f}-x{factor:g}-{k:03d}"))
-                    for k, s in enumerate(scns)]
-    return out
+        cache = {}
+
+        def make(n, v=v, cache=cache):
+            cache[n] = [generate_scenarios("uniform", n, seeds.robustness,
+                                           speed=(round(v * f, 6), round(v * f, 6)),
+                                           n_obstacles=(2, 2)) for f in (1.0, 1.5)]
+            return cache[n]
+        keep, skipped = _valid_prefix(make, sizes.robustness_per_speed)
+        skipped_all += skipped
+        variants = cache[max(cache)]
+        for factor, scns in zip((1.0, 1.5), variants):
+            out += [(float(v), factor, scns[i].with_(name=f"rob-v{v:.2f}-x{factor:g}-{i:03d}"))
+                    for i in keep]
+    return out, skipped_all
 
 
 def figure_candidates(seeds: Seeds, count: int = 8):
@@ -746,22 +789,28 @@ def dwa_ablation_rows(runs: dict[str, list[dict]]) -> list[dict]:
 
 # ==================================================================================== Table 1-2
 TABLE1_2_PLANNERS = ("improved", "astar-apf", "rrt-dwa")
+#: Control row of Table 1-2: the improved pipeline on the same scenarios without the moving
+#: obstacles (separates failures on the static map from failures against the obstacles).
+TABLE1_2_CONTROL = "improved-no-moving-obstacles"
 
 
 def table1_2_rows(runs: dict[str, SimRun | str]) -> list[dict]:
-    """One row per planner: rates and planning time over all episodes; path length, travel
-    time and oscillation over the planner's successful episodes; ``path_length_paired`` over
-    the scenarios every available planner finishes. ``runs[name]`` is a :class:`SimRun` or a
+    """One row per planner (then the :data:`TABLE1_2_CONTROL` row when given): rates and
+    planning time over all episodes; path length, travel time and oscillation over the
+    planner's successful episodes; ``path_length_paired`` over the scenarios every available
+    planner (not the control) finishes. ``runs[name]`` is a :class:`SimRun` or a
     string saying why the planner is not available."""
     avail = [p for p in TABLE1_2_PLANNERS if isinstance(runs.get(p), SimRun)]
     n = max((len(runs[p].rows) for p in avail), default=0)
     paired = [i for i in range(n) if all(runs[p].rows[i]["success"] for p in avail)]
     ref = {}
     rows = []
-    for p in TABLE1_2_PLANNERS:
+    for p in (*TABLE1_2_PLANNERS, TABLE1_2_CONTROL):
         run = runs.get(p)
+        if p == TABLE1_2_CONTROL and run is None:
+            continue
         row = {"planner": p, "status": "ok" if isinstance(run, SimRun) else str(run),
-               "paper_claim": PAPER_TABLE1_2[p]}
+               "paper_claim": PAPER_TABLE1_2.get(p, "control (not in the paper)")}
         if isinstance(run, SimRun):
             rr = run.rows
             succ = [x for x in rr if x["success"]]

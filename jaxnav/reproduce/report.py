@@ -164,7 +164,11 @@ def render(tables: dict, t1_extra: dict, meta: dict, files: list[str]) -> str:
           f"({sz.maps_per_group} maps x 5 groups), {meta['counts']['table2_scenarios']} Table 2 "
           f"scenarios, {meta['counts']['table1_2_scenarios']} Table 1-2 scenarios, "
           f"{meta['counts']['robustness_scenarios']} robustness scenarios "
-          f"({len(sz.speeds)} speeds x 2 x {sz.robustness_per_speed})."),
+          f"({len(sz.speeds)} speeds x 2 x {sz.robustness_per_speed}). Generated scenarios "
+          "in which a moving obstacle appears overlapping the robot's start disc are "
+          f"degenerate and skipped: {meta['counts'].get('table2_skipped', 0)} for Table 2, "
+          f"{meta['counts'].get('robustness_skipped', 0)} for robustness (the next generated "
+          "scenarios take their place)."),
           ("- Spread: `± x` after a mean is the sample standard deviation; after a relative "
           "change it is the 95 % half-width (1.96 x bootstrap standard error, "
           f"{sz.bootstrap} paired resamples). CSV columns `*_ci95` are 95 % t-interval "
@@ -352,7 +356,8 @@ def _table1_2_section(t12) -> list[str]:
          "between control steps with |omega| > 0.05 rad/s (steps below are skipped), and the "
          "cumulative |delta heading| of the run. The paper's table is not in its text; it "
          "claims RRT-DWA plans ~24 % longer and A*-APF's path is 4.5 % longer (improved = "
-         "-4.5 %), with oscillation in narrow passages."), ""]
+         "-4.5 %), with oscillation in narrow passages. The last row is a control: the "
+         "improved pipeline on the same scenarios without the moving obstacles."), ""]
     rows = []
     for r in t12:
         if r["status"] != "ok":
@@ -598,6 +603,15 @@ def _differs_section(tables, extra, meta) -> list[str]:
         if r.get("status") == "ok" and imp.get("status") == "ok":
             text += (f" {p}: {what} {pct(r.get(key))} vs improved (paper {claim}), success "
                      f"{rate(r.get('success_rate'))} vs {rate(imp.get('success_rate'))}.")
+    ctl = t12.get("improved-no-moving-obstacles", {})
+    if ctl.get("status") == "ok" and imp.get("status") == "ok":
+        text += (f" Without the moving obstacles the improved pipeline reaches the goal in "
+                 f"{rate(ctl.get('success_rate'))} of the same scenarios (collision "
+                 f"{rate(ctl.get('collision_rate'))}, stuck {rate(ctl.get('stuck_rate'))}) "
+                 f"against {rate(imp.get('success_rate'))} with them"
+                 + (": most failures happen on the static 50x50 map itself, before the "
+                    "moving obstacles matter." if _ok(ctl.get("success_rate"))
+                    and ctl["success_rate"] < 0.5 else "."))
     L.append(text)
     rob = tables["robustness.csv"]
     for planner in ("improved",):

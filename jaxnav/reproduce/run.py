@@ -91,14 +91,16 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
     log("table 1: done; figures 5-6 written")
 
     # ---------------------------------------------------------------- 20x20 scenarios
-    t2_scn = ex.table2_scenarios(sz, seeds)
+    t2_scn, t2_skipped = ex.table2_scenarios(sz, seeds)
     fig_scn, fig_info = ex.figure_scenario(seeds, log)
-    rob = ex.robustness_scenarios(sz, seeds)
+    rob, rob_skipped = ex.robustness_scenarios(sz, seeds)
     scns20 = t2_scn + [fig_scn] + [s for _, _, s in rob]
     n2, i_fig = len(t2_scn), len(t2_scn)
     rob_idx = list(range(n2 + 1, len(scns20)))
     log(f"20x20: {n2} Table 2 scenarios, the Figs. 9-10 scenario and {len(rob)} robustness "
-        f"scenarios ({len(sz.speeds)} speeds x 2 x {sz.robustness_per_speed})")
+        f"scenarios ({len(sz.speeds)} speeds x 2 x {sz.robustness_per_speed}); skipped as "
+        f"degenerate (an obstacle appears on the robot's start): {t2_skipped} Table 2, "
+        f"{rob_skipped} robustness")
     sims20 = {}
     for planner in ("traditional", "improved"):
         sims20[planner] = ex.run_sim(scns20, planner, keep=(i_fig,),
@@ -150,6 +152,12 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
         except Exception as e:  # noqa: BLE001 - a failing baseline is reported, not fatal
             t12_runs[p] = f"error ({type(e).__name__}: {e})"
             log(f"table 1-2: {p} failed: {type(e).__name__}: {e}")
+    if isinstance(t12_runs.get("improved"), ex.SimRun):
+        free = [dataclasses.replace(s, obstacles=()) for s in t12_scn]
+        r = ex.run_sim(free, "improved", timing_rerun=sz.timing_rerun, log=log,
+                       label="table 1-2 improved without the moving obstacles")
+        t12_runs[ex.TABLE1_2_CONTROL] = r
+        mismatches[f"table 1-2 {ex.TABLE1_2_CONTROL}"] = r.mismatches
     t12 = ex.table1_2_rows(t12_runs)
 
     # ---------------------------------------------------------------- write
@@ -163,7 +171,8 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
     meta["mismatches"] = mismatches
     meta["figure"] = {**fig_info, "rows": fig_rows}
     meta["counts"] = {"table1_queries": len(queries), "table2_scenarios": n2,
-                      "table1_2_scenarios": len(t12_scn), "robustness_scenarios": len(rob)}
+                      "table1_2_scenarios": len(t12_scn), "robustness_scenarios": len(rob),
+                      "table2_skipped": t2_skipped, "robustness_skipped": rob_skipped}
     text = report.render(tables, t1_extra, meta, files)
     (out / "report.md").write_text(text)
     wall = time.perf_counter() - t_start
