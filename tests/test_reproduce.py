@@ -124,7 +124,11 @@ def test_other_tables_columns_and_rows(runs):
                 "path_length_m_mean", "heading_reversals_mean", "heading_change_deg_mean",
                 "paper_claim"):
         assert col in header, col
-    assert [r["planner"] for r in rows] == ["improved", "astar-apf", "rrt-dwa"]
+    planners = [r["planner"] for r in rows]
+    assert planners[:3] == ["improved", "astar-apf", "rrt-dwa"]
+    # the control (improved without the moving obstacles) follows when improved ran
+    assert planners[3:] == (["improved-no-moving-obstacles"] if rows[0]["status"] == "ok"
+                            else [])
     for r in rows:  # either it ran on every scenario or the row says why not
         assert r["status"] == "ok" and int(r["episodes"]) == TINY["comparison_scenarios"] \
             or r["status"].startswith(("not available", "error"))
