@@ -500,9 +500,20 @@ def _improved_plan(grid, s_cell, g_cell):
     return plan(grid, s_cell, g_cell, cfg)
 
 
+#: Time limits are this many times the scenario generator's (15 s + twice the route at 0.65 m/s):
+#: the paper's own Table 2 runs average 0.23-0.25 m/s (105-124 s for 24-30 m), which the
+#: generator's limit (~0.26 m/s on a 20 m route) would cut off; 2.5x allows ~0.1 m/s.
+TIME_LIMIT_FACTOR = 2.5
+
+
 def _time_limit(length: float, nominal: float = 0.65) -> float:
-    # the scenario generator's rule: 15 s + twice the time at the nominal speed
-    return float(math.ceil(15.0 + 2.0 * length / nominal))
+    # the scenario generator's rule, times TIME_LIMIT_FACTOR
+    return float(math.ceil(TIME_LIMIT_FACTOR * (15.0 + 2.0 * length / nominal)))
+
+
+def _longer(scenario):
+    """``scenario`` with its (generated) time limit times :data:`TIME_LIMIT_FACTOR`."""
+    return scenario.with_(time_limit=float(math.ceil(TIME_LIMIT_FACTOR * scenario.time_limit)))
 
 
 def table1_2_scenarios(sizes: ReproduceSizes, seeds: Seeds, log: Log = _quiet) -> list:
@@ -586,7 +597,7 @@ def table2_scenarios(sizes: ReproduceSizes, seeds: Seeds) -> tuple[list, int]:
         return [cache[n]]
     keep, skipped = _valid_prefix(make, sizes.dwa_scenarios)
     scns = cache[max(cache)]
-    return [scns[i].with_(name=f"t2-{i:03d}") for i in keep], skipped
+    return [_longer(scns[i].with_(name=f"t2-{i:03d}")) for i in keep], skipped
 
 
 def robustness_scenarios(sizes: ReproduceSizes, seeds: Seeds
@@ -610,7 +621,8 @@ def robustness_scenarios(sizes: ReproduceSizes, seeds: Seeds
         skipped_all += skipped
         variants = cache[max(cache)]
         for factor, scns in zip((1.0, 1.5), variants):
-            out += [(float(v), factor, scns[i].with_(name=f"rob-v{v:.2f}-x{factor:g}-{i:03d}"))
+            out += [(float(v), factor,
+                     _longer(scns[i].with_(name=f"rob-v{v:.2f}-x{factor:g}-{i:03d}")))
                     for i in keep]
     return out, skipped_all
 
