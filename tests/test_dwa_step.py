@@ -38,6 +38,9 @@ CONFIGS = {
     "traditional": DWAConfig.traditional(),
     # Reversing allowed, smaller window: exercises back-off and negative speeds.
     "reverse": DWAConfig.improved(v_min=-0.3, n_v=5, n_omega=7, horizon=12, max_obstacles=3),
+    # The paper's sigma for the clearance term too, no dwell check, no obstacle margin.
+    "paper_sigma": DWAConfig.improved(normalisation="sum", dwell_horizon=0.0, obstacle_margin=0.0,
+                                      n_v=7, n_omega=9),
 }
 
 
@@ -68,13 +71,20 @@ def ref_rollout(pose, v, w, t):
     return x, y, th
 
 
-def ref_clearance(x, y, t, df, res, cfg, obs):
+def ref_static(x, y, df, res):
+    """Distance-field lower bound (m) from points to blocked squares, robot radius not taken."""
     h, w = df.shape
-    fx, fy = np.floor(x / res), np.floor(y / res)
-    inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
-    d = np.where(inside, df[np.clip(fy, 0, h - 1).astype(int), np.clip(fx, 0, w - 1).astype(int)],
+    gx, gy = x / res - 0.5, y / res - 0.5
+    rx, ry = np.round(gx), np.round(gy)  # nearest cell centre (either one on a tie is valid)
+    inside = (rx >= 0) & (rx <= w - 1) & (ry >= 0) & (ry <= h - 1)
+    d = np.where(inside, df[np.clip(ry, 0, h - 1).astype(int), np.clip(rx, 0, w - 1).astype(int)],
                  0.0)
-    d = d - np.hypot(x - (fx + 0.5) * res, y - (fy + 0.5) * res)
+    return d - np.hypot(gx - rx, gy - ry) * res
+
+
+def ref_obstacle(x, y, t, cfg, obs):
+    """Distance (m) from points at times t to the nearest masked disc (inf when none)."""
+    d = np.full(np.broadcast(x, t).shape, np.inf)
     for k in range(len(obs["radius"])):
         if not obs["mask"][k]:
             continue
@@ -82,7 +92,28 @@ def ref_clearance(x, y, t, df, res, cfg, obs):
         ox = obs["position"][k][0] + u[0] * t
         oy = obs["position"][k][1] + u[1] * t
         d = np.minimum(d, np.hypot(x - ox, y - oy) - obs["radius"][k])
-    return d - cfg.robot_radius
+    return d
+
+
+def ref_dwell(x, y, t0, t1, cfg, obs):
+    """Distance (m) from a point to what each disc sweeps over [t0, t1] (inf when none)."""
+    d = np.inf
+    for k in range(len(obs["radius"])):
+        if not obs["mask"][k]:
+            continue
+        u = np.asarray(obs["velocity"][k]) if cfg.predict_obstacles else np.zeros(2)
+        a = np.asarray(obs["position"][k]) + u * t0
+        ab = u * (t1 - t0)
+        p = np.array([x, y])
+        f = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0)
+        d = min(d, float(np.hypot(*(p - a - f * ab))) - obs["radius"][k])
+    return d
+
+
+def ref_clearance(x, y, t, df, res, cfg, obs):
+    """The DWA's clearance (m): map bound and obstacle discs counted obstacle_margin larger."""
+    return np.minimum(ref_static(x, y, df, res),
+                      ref_obstacle(x, y, t, cfg, obs) - cfg.obstacle_margin) - cfg.robot_radius
 
 
 def wrap(a):
@@ -90,7 +121,19 @@ def wrap(a):
     return np.where(a == -np.pi, np.pi, a)
 
 
-def ref_step(params: dict, cfg: DWAConfig, case: dict) -> dict:
+def ref_margin(c0, h, slack=0.02):
+    return min(h, max(c0 - slack, min(c0, h / 2)))
+
+
+def ref_dist(c, params, cfg):
+    """The clearance term as the module docstring defines it."""
+    d, cap = params["safety_distance"], params["clearance_cap"]
+    low = -2.0 * (2 * cfg.robot_radius + cfg.obstacle_margin + d)
+    e = c - d
+    return min(max(min(e, cap) + min(e, 0.0), low), cap) - low
+
+
+def ref_step(params: dict, cfg: DWAConfig, case: dict, speed_limit=None) -> dict:
     pose, vel = case["pose"].astype(np.float64), case["velocity"].astype(np.float64)
     df, occ, res, obs = case["df"], case["occ"], case["res"], case["obs"]
     v_lo = min(max(vel[0] - cfg.a_max * cfg.dt, cfg.v_min), cfg.v_max)
@@ -100,68 +143,103 @@ def ref_step(params: dict, cfg: DWAConfig, case: dict) -> dict:
     vs = np.linspace(v_lo, v_hi, cfg.n_v) if cfg.n_v > 1 else [(v_lo + v_hi) / 2]
     ws = np.linspace(w_lo, w_hi, cfg.n_omega) if cfg.n_omega > 1 else [(w_lo + w_hi) / 2]
     t = cfg.dt * np.arange(1, cfg.horizon + 1)
+    t_end = cfg.dt * cfg.horizon
+    r, om, h = cfg.robot_radius, cfg.obstacle_margin, cfg.hard_margin
     target = case["local_goal"] if cfg.heading_to_key_node else case["goal"]
+    here_s = float(ref_static(np.array([pose[0]]), np.array([pose[1]]), df, res)[0]) - r
+    here_o = float(ref_obstacle(np.array([pose[0]]), np.array([pose[1]]), np.zeros(1), cfg,
+                                obs)[0]) - om - r
+    m_s, m_o = ref_margin(here_s, h), ref_margin(here_o, h)
+    span = cfg.v_max - cfg.v_min
     rows = []
     for v in vs:
         for w in ws:
             x, y, th = ref_rollout(pose, v, w, t)
-            c = ref_clearance(x, y, t, df, res, cfg, obs)
-            bad = np.nonzero(c < 0)[0]
+            c_s = ref_static(x, y, df, res) - r
+            c_o = ref_obstacle(x, y, t, cfg, obs) - om - r
+            if cfg.dwell_horizon > 0:
+                c_o = np.minimum(c_o, ref_dwell(x[-1], y[-1], t_end, t_end + cfg.dwell_horizon,
+                                                cfg, obs) - om - r)
+            bad = np.nonzero(c_s < m_s)[0]
             if len(bad) == 0:
-                admissible = True
+                static_ok = True
             else:
-                k = bad[0]  # samples before the first contact
-                admissible = k > 0 and v * v <= 2 * cfg.a_max * abs(v) * k * cfg.dt
+                k = bad[0]  # samples before the first one inside the margin
+                static_ok = k > 0 and v * v <= 2 * cfg.a_max * abs(v) * k * cfg.dt
+            admissible = static_ok and c_o.min() >= m_o
             if math.hypot(target[1] - y[-1], target[0] - x[-1]) < 1e-6:
                 heading = 1.0  # documented convention: ending on the target faces it
             else:
                 bearing = math.atan2(target[1] - y[-1], target[0] - x[-1])
                 heading = 1 - abs(wrap(bearing - th[-1])) / np.pi
-            dist = min(max(c.min() - params["safety_distance"], 0.0), cfg.sensor_range)
-            velocity = (v - cfg.v_min) / (cfg.v_max - cfg.v_min)
-            rows.append((v, w, admissible, heading, dist, velocity, c.min()))
+            c = min(c_s.min(), c_o.min())
+            if speed_limit is None:
+                velocity = (v - cfg.v_min) / span
+            else:
+                vr = min(max(speed_limit, cfg.v_min), cfg.v_max)
+                velocity = min(max((vr - cfg.v_min - abs(v - vr)) / span, 0.0), 1.0)
+            rows.append((v, w, admissible, heading, ref_dist(c, params, cfg), velocity, c,
+                         static_ok))
     a = np.array(rows, dtype=np.float64)
     adm = a[:, 2] > 0.5
+    static_ok = a[:, 7] > 0.5
     alpha = params["alpha"]
     rho = None
     if cfg.density_scaled_alpha:
-        h, w_ = occ.shape
-        r = int(np.floor(cfg.sensor_range / res))
+        h_, w_ = occ.shape
+        rr = int(np.floor(cfg.sensor_range / res))
         cx, cy = int(np.floor(pose[0] / res)), int(np.floor(pose[1] / res))
         blocked = 0
-        for yy in range(cy - r, cy + r + 1):
-            for xx in range(cx - r, cx + r + 1):
-                blocked += 1 if not (0 <= xx < w_ and 0 <= yy < h) else int(occ[yy, xx])
-        rho = blocked / (2 * r + 1) ** 2
+        for yy in range(cy - rr, cy + rr + 1):
+            for xx in range(cx - rr, cx + rr + 1):
+                blocked += 1 if not (0 <= xx < w_ and 0 <= yy < h_) else int(occ[yy, xx])
+        rho = blocked / (2 * rr + 1) ** 2
         alpha = alpha * math.exp(params["density_factor"] * (cfg.density_reference - rho))
 
     def norm(col):
         s = col[adm].sum()
         return col / s if s > 0 else np.zeros_like(col)
 
-    score = (alpha * norm(a[:, 3]) + params["delta"] * norm(a[:, 4])
-             + params["gamma"] * norm(a[:, 5]))
+    if cfg.normalisation == "range" and adm.any():
+        d = a[:, 4]
+        lo, hi = d[adm].min(), d[adm].max()
+        dist_n = (d - lo) / (max(hi - lo, params["clearance_range"]) * adm.sum())
+    else:
+        dist_n = norm(a[:, 4])
+    score = alpha * norm(a[:, 3]) + params["delta"] * dist_n + params["gamma"] * norm(a[:, 5])
     out = {"controls": a[:, :2], "admissible": adm, "score": score, "clearance": a[:, 6],
-           "heading": a[:, 3], "rho": rho, "alpha_eff": alpha}
+           "heading": a[:, 3], "dist": a[:, 4], "rho": rho, "alpha_eff": alpha}
     if adm.any():
         i = int(np.argmax(np.where(adm, score, -np.inf)))
-        out.update(index=i, control=a[i, :2], recovering=False)
-    else:
-        # Recovery as documented: brake hard, turn toward the target at the stoppable rate, back
-        # off when reversing is allowed and it increases clearance.
-        err = wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
-        rate = min(cfg.omega_max, math.sqrt(2 * cfg.alpha_max * abs(err)))
-        w = min(max(math.copysign(rate, err) if err != 0 else 0.0, w_lo), w_hi)
-        v = min(max(0.0, v_lo), v_hi)
-        if cfg.v_min < 0:
-            xb, yb, _ = ref_rollout(pose, v_lo, w, np.array([cfg.dt]))
-            t1 = np.array([cfg.dt])
-            c_back = ref_clearance(xb, yb, t1, df, res, cfg, obs)[0]
-            c_stay = ref_clearance(np.array([pose[0]]), np.array([pose[1]]), t1, df, res, cfg,
-                                   obs)[0]
-            if c_back > c_stay:
-                v = v_lo
-        out.update(index=-1, control=np.array([v, w]), recovering=True)
+        out.update(index=i, control=a[i, :2], recovering=False, mode=0)
+        return out
+    # Recovery as documented in jaxnav.dwa.step.
+    err = wrap(math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
+    rate = min(cfg.omega_max, math.sqrt(2 * cfg.alpha_max * abs(err)))
+    w_turn = min(max(math.copysign(rate, err) if err != 0 else 0.0, w_lo), w_hi)
+    v_brake = min(max(0.0, v_lo), v_hi)
+    stopped = abs(vel[0]) <= cfg.a_max * cfg.dt + 1e-6
+    xb, yb, _ = ref_rollout(pose, v_brake, w_turn, t)
+    binds = (ref_obstacle(xb, yb, t, cfg, obs) - om - r).min() <= (ref_static(xb, yb, df, res)
+                                                                    - r).min()
+    turns = stopped and not binds and abs(err) > cfg.recovery_turn_error
+    kappa = vel[1] / vel[0] if abs(vel[0]) > 1e-6 else 0.0
+    w_curve = min(max(kappa * v_brake, w_lo), w_hi)
+    best = int(np.argmax(np.where(static_ok, a[:, 6], -np.inf)))
+    brakes = (not stopped) and (not binds or not static_ok.any())
+    control = np.array([v_brake, w_curve]) if brakes else a[best, :2]
+    mode = 3
+    if turns:
+        control, mode = np.array([v_brake, w_turn]), 1
+    if cfg.v_min < 0:
+        xk, yk, _ = ref_rollout(pose, v_lo, w_turn, np.array([cfg.dt]))
+        t1 = np.array([cfg.dt])
+        c_back = ref_clearance(xk, yk, t1, df, res, cfg, obs)[0]
+        c_stay = ref_clearance(np.array([pose[0]]), np.array([pose[1]]), t1, df, res, cfg,
+                               obs)[0]
+        if c_back > c_stay:
+            control, mode = np.array([v_lo, w_turn]), 2
+    out.update(index=-1, control=control, recovering=True, mode=mode)
     return out
 
 
@@ -219,7 +297,9 @@ def jax_args(case: dict, pad_to=None):
 def random_params(rng) -> DWAParams:
     return DWAParams.default(alpha=rng.uniform(0.01, 0.3), delta=rng.uniform(0.01, 0.3),
                              gamma=rng.uniform(0.01, 0.3), safety_distance=rng.uniform(0, 0.4),
-                             density_factor=rng.uniform(0, 3))
+                             density_factor=rng.uniform(0, 3),
+                             clearance_cap=rng.uniform(0.05, 0.5),
+                             clearance_range=rng.uniform(0.02, 0.3))
 
 
 def assert_same_choice(out, ref, ref_scores_tol=1e-6):
@@ -239,10 +319,11 @@ def assert_same_choice(out, ref, ref_scores_tol=1e-6):
 
 
 # ============================================================================ tests
-@pytest.mark.parametrize("variant", ["improved", "traditional", "reverse"])
+@pytest.mark.parametrize("variant", ["improved", "traditional", "reverse", "paper_sigma"])
 def test_matches_numpy_reference(variant):
     cfg = CONFIGS[variant]
-    rng = np.random.default_rng({"improved": 1, "traditional": 2, "reverse": 3}[variant])
+    rng = np.random.default_rng({"improved": 1, "traditional": 2, "reverse": 3,
+                                 "paper_sigma": 4}[variant])
     n_same = n_recover = 0
     n = 30
     for trial in range(n):
@@ -251,6 +332,7 @@ def test_matches_numpy_reference(variant):
         ref = ref_step(params.to_dict(), cfg, case)
         out = STEP(params, cfg, *jax_args(case))
         assert_same_choice(out, ref)
+        assert int(out.recovery_mode) == ref["mode"]
         n_same += int(out.index) == ref["index"]
         n_recover += ref["recovering"]
         # Admissible counts agree up to candidates whose first contact sits on a float tie.
@@ -270,6 +352,8 @@ def test_scores_match_reference_terms():
         np.testing.assert_allclose(np.asarray(sc.geometry.heading), ref["heading"], atol=2e-4)
         np.testing.assert_allclose(float(sc.geometry.density), ref["rho"], atol=1e-6)
         np.testing.assert_allclose(float(sc.alpha_eff), ref["alpha_eff"], rtol=1e-5)
+        close = np.abs(np.asarray(sc.clearance) - ref["clearance"]) < 1e-4
+        np.testing.assert_allclose(np.asarray(sc.dist)[close], ref["dist"][close], atol=1e-4)
         # Clearance: the same lower bound, except where a sample sits within float error of a
         # cell boundary (either neighbouring cell gives a valid bound); those are rare.
         diff = np.abs(np.asarray(sc.clearance) - ref["clearance"])
@@ -385,13 +469,14 @@ def _boxed_in_case(cfg, velocity=(0.0, 0.0)):
 def test_boxed_in_recovers_without_nan():
     for name in ("improved", "traditional", "reverse"):
         cfg = CONFIGS[name]
-        # Robot (radius 0.3 m) in a 1 m pocket, a disc overlapping it: every candidate's first
-        # sample is in contact.
-        # At rest the v = 0 candidates stay put in contact: only the first-sample rule rejects.
+        # Robot (radius 0.3 m) in a 1 m pocket, a disc overlapping it. A robot already that close
+        # may move as long as it gets no closer: so the disc comes closer (the predicting
+        # variants see it), or (traditional, seen where it is) the robot still rolls towards it.
         case = _boxed_in_case(cfg, velocity=(0.05, 0.0) if name == "traditional" else (0, 0))
         case["pose"] = np.array([4.5, 4.5, 0.5])
         case["obs"]["mask"][0] = True
         case["obs"]["position"][0] = [5.0, 4.5]
+        case["obs"]["velocity"][0] = [-0.3, 0.0]
         params = DWAParams.default()
         out = STEP(params, cfg, *jax_args(case))
         ref = ref_step(params.to_dict(), cfg, case)
@@ -404,7 +489,7 @@ def test_boxed_in_recovers_without_nan():
         assert np.all(np.isfinite(np.asarray(sc.score)))
 
 
-def test_recovery_backs_off_only_when_reversing_is_allowed_and_it_helps():
+def test_backs_off_only_when_reversing_is_allowed_and_it_helps():
     cfg = CONFIGS["reverse"]
     case = _boxed_in_case(cfg)
     case["occ"] = np.zeros((9, 9), dtype=bool)
@@ -414,13 +499,20 @@ def test_recovery_backs_off_only_when_reversing_is_allowed_and_it_helps():
     case["obs"]["mask"][0] = True
     case["obs"]["position"][0] = [5.05, 4.5]  # overlapping the robot's front
     out = STEP(DWAParams.default(), cfg, *jax_args(case))
-    assert bool(out.recovering)
-    assert float(out.control[0]) < 0  # backs away
+    assert float(out.control[0]) < 0  # backs away (getting no closer is what is admissible)
+    assert_same_choice(out, ref_step(DWAParams.default().to_dict(), cfg, case))
+    # Closing in as well: nothing is admissible, and recovery backs off.
+    case["obs"]["velocity"][0] = [-0.5, 0.0]
+    out = STEP(DWAParams.default(), cfg, *jax_args(case))
+    ref = ref_step(DWAParams.default().to_dict(), cfg, case)
+    assert bool(out.recovering) and ref["recovering"] and ref["mode"] == 2
+    assert float(out.control[0]) < 0 and int(out.recovery_mode) == 2
     forward_only = CONFIGS["improved"]
     out = STEP(DWAParams.default(), forward_only,
                *jax_args(_pad_obs(case, forward_only.max_obstacles)))
     assert bool(out.recovering)
     assert float(out.control[0]) >= 0  # may not reverse: brakes
+    assert int(out.recovery_mode) in (1, 3)
 
 
 def _pad_obs(case, k):
@@ -456,7 +548,7 @@ def test_no_nan_edge_cases(where):
     sc = SCORE(params, cfg, *jax_args(case))
     assert np.all(np.isfinite(np.asarray(sc.score)))
     if where == "off_map":
-        assert bool(out.recovering)  # outside the map counts as blocked
+        assert float(out.predicted_clearance) < 0  # outside the map counts as blocked
     ref = ref_step(params.to_dict(), cfg, case)
     assert_same_choice(out, ref)
 
@@ -485,3 +577,66 @@ def test_score_gradients_wrt_params_are_finite():
         g = grad(DWAParams.default(), jax_args(c))
         for name, leaf in g._asdict().items():
             assert np.isfinite(float(leaf)), name
+
+
+def test_speed_limit_folds_the_velocity_term_like_the_reference():
+    cfg = CONFIGS["improved"]
+    rng = np.random.default_rng(31)
+    for _ in range(8):
+        case = random_case(rng, cfg)
+        params = random_params(rng)
+        limit = float(rng.uniform(0.0, 1.0))
+        ref = ref_step(params.to_dict(), cfg, case, speed_limit=limit)
+        out = STEP(params, cfg, *jax_args(case), speed_limit=jnp.float32(limit))
+        assert_same_choice(out, ref)
+    # A limit at v_max is the paper's term: the same step as no limit.
+    case = random_case(rng, cfg)
+    a = STEP(DWAParams.default(), cfg, *jax_args(case))
+    b = STEP(DWAParams.default(), cfg, *jax_args(case), speed_limit=jnp.float32(cfg.v_max))
+    chex.assert_trees_all_close(a, b, atol=1e-6)
+
+
+def test_paper_params_are_the_paper_weights():
+    p = DWAParams.paper()
+    assert (float(p.alpha), float(p.delta), float(p.gamma)) == pytest.approx((0.05, 0.2, 0.1))
+    assert DWAParams.paper(alpha=0.1).alpha == pytest.approx(0.1)
+
+
+def test_a_slow_robot_near_a_wall_is_not_frozen_by_the_bound():
+    # Start 0.06 m from a wall (true clearance), facing along it: the bound can read below the
+    # hard margin there; the relaxed margin must still leave forward candidates admissible.
+    cfg = CONFIGS["improved"]
+    occ = np.zeros((20, 40), bool)
+    occ[:4, :] = True  # wall: y < 1.0 m
+    grid = Grid(occ, 0.25)
+    k = cfg.max_obstacles
+    obs = {"position": np.zeros((k, 2)), "velocity": np.zeros((k, 2)),
+           "radius": np.full(k, 0.3), "mask": np.zeros(k, bool)}
+    case = {"grid": grid, "occ": occ, "df": ref_distance_field(occ, 0.25), "res": 0.25,
+            "pose": np.array([2.0, 1.36, 0.0]), "velocity": np.zeros(2),
+            "local_goal": np.array([8.0, 1.5]), "goal": np.array([8.0, 1.5]), "obs": obs}
+    out = STEP(DWAParams.default(), cfg, *jax_args(case))
+    assert not bool(out.recovering) and float(out.control[0]) > 0
+    assert_same_choice(out, ref_step(DWAParams.default().to_dict(), cfg, case))
+
+
+def test_obstacle_contact_anywhere_in_the_horizon_is_inadmissible():
+    # A disc coming head-on: Fox's rule would accept braking (the robot can stop before the
+    # contact point); against a moving obstacle the whole rollout must keep the margin.
+    cfg = DWAConfig.improved(dwell_horizon=0.0)
+    occ = np.zeros((24, 60), bool)
+    grid = Grid(occ, 0.25)
+    k = cfg.max_obstacles
+    obs = {"position": np.array([[5.0, 3.0]] + [[50.0, 50.0]] * (k - 1)),
+           "velocity": np.array([[-0.8, 0.0]] + [[0.0, 0.0]] * (k - 1)),
+           "radius": np.full(k, 0.3), "mask": np.arange(k) == 0}
+    case = {"grid": grid, "occ": occ, "df": ref_distance_field(occ, 0.25), "res": 0.25,
+            "pose": np.array([2.0, 3.0, 0.0]), "velocity": np.array([0.2, 0.0]),
+            "local_goal": np.array([12.0, 3.0]), "goal": np.array([12.0, 3.0]), "obs": obs}
+    sc = SCORE(DWAParams.default(), cfg, *jax_args(case))
+    straight = np.asarray(sc.controls)[:, 1] == 0.0
+    adm = np.asarray(sc.admissible)
+    # Every straight-ahead rollout meets the disc within 3 s: none is admissible.
+    assert straight.any() and not adm[straight].any()
+    ref = ref_step(DWAParams.default().to_dict(), cfg, case)
+    np.testing.assert_array_equal(adm, ref["admissible"])

@@ -77,10 +77,12 @@ def random_states(grid: Grid, batch: int, config: DWAConfig, seed: int = 1):
 
 # ---------------------------------------------------------------------------------- NumPy step
 def numpy_dwa_step(params: dict, config: DWAConfig, pose, velocity, local_goal, goal,
-                   df, occ, integral, res, opos, ovel, orad, omask):
+                   df, occ, integral, res, opos, ovel, orad, omask, speed_limit=None):
     """The same DWA step in plain NumPy (float64), vectorised over candidates, for one robot.
 
-    Returns ``(v, omega)``; the baseline the JAX step is measured against.
+    Returns ``(v, omega)``; the baseline the JAX step is measured against. Conventions as in
+    :mod:`jaxnav.dwa.scoring` and :mod:`jaxnav.dwa.step` (map and obstacle clearance apart,
+    relaxed hard margins, dwell check, clearance term and its normalisation, recovery).
     """
     c = config
     dv, dw = c.a_max * c.dt, c.alpha_max * c.dt
@@ -91,36 +93,78 @@ def numpy_dwa_step(params: dict, config: DWAConfig, pose, velocity, local_goal, 
     V, W = np.meshgrid(vs, ws, indexing="ij")
     V, W = V.reshape(-1), W.reshape(-1)  # (N,)
     t = c.dt * np.arange(1, c.horizon + 1)  # (T,)
-    th = pose[2] + W[:, None] * t[None, :]  # (N, T)
-    straight = np.abs(W) < 1e-9
-    w_safe = np.where(straight, 1.0, W)[:, None]
-    x = np.where(straight[:, None], pose[0] + V[:, None] * t * np.cos(pose[2]),
-                 pose[0] + V[:, None] / w_safe * (np.sin(th) - np.sin(pose[2])))
-    y = np.where(straight[:, None], pose[1] + V[:, None] * t * np.sin(pose[2]),
-                 pose[1] - V[:, None] / w_safe * (np.cos(th) - np.cos(pose[2])))
+    t_end = c.dt * c.horizon
+
+    def arcs(v, w, tt):
+        th = pose[2] + w[:, None] * tt[None, :]
+        straight = np.abs(w) < 1e-9
+        w_safe = np.where(straight, 1.0, w)[:, None]
+        x = np.where(straight[:, None], pose[0] + v[:, None] * tt * np.cos(pose[2]),
+                     pose[0] + v[:, None] / w_safe * (np.sin(th) - np.sin(pose[2])))
+        y = np.where(straight[:, None], pose[1] + v[:, None] * tt * np.sin(pose[2]),
+                     pose[1] - v[:, None] / w_safe * (np.cos(th) - np.cos(pose[2])))
+        return x, y, th
+
     h, w = df.shape
-    fx, fy = np.floor(x / res), np.floor(y / res)
-    inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
-    d_c = df[np.clip(fy, 0, h - 1).astype(int), np.clip(fx, 0, w - 1).astype(int)]
-    stat = np.where(inside, d_c, 0.0) - np.hypot(x - (fx + 0.5) * res, y - (fy + 0.5) * res)
-    dyn = np.full_like(x, np.inf)
-    for k in range(len(orad)):
-        if not omask[k]:
-            continue
-        vel = ovel[k] if c.predict_obstacles else np.zeros(2)
-        cx, cy = opos[k, 0] + vel[0] * t, opos[k, 1] + vel[1] * t
-        dyn = np.minimum(dyn, np.hypot(x - cx, y - cy) - orad[k])
-    clear = np.minimum(stat, dyn) - c.robot_radius  # (N, T)
-    bad = clear < 0
+
+    def static(x, y):
+        gx, gy = x / res - 0.5, y / res - 0.5
+        rx, ry = np.round(gx), np.round(gy)
+        inside = (rx >= 0) & (rx <= w - 1) & (ry >= 0) & (ry <= h - 1)
+        d = df[np.clip(ry, 0, h - 1).astype(int), np.clip(rx, 0, w - 1).astype(int)]
+        return np.where(inside, d, 0.0) - np.hypot(gx - rx, gy - ry) * res - c.robot_radius
+
+    def obstacle(x, y, tt):
+        d = np.full(np.broadcast(x, tt).shape, np.inf)
+        for k in range(len(orad)):
+            if omask[k]:
+                vel = ovel[k] if c.predict_obstacles else np.zeros(2)
+                d = np.minimum(d, np.hypot(x - (opos[k, 0] + vel[0] * tt),
+                                           y - (opos[k, 1] + vel[1] * tt)) - orad[k])
+        return d - c.obstacle_margin - c.robot_radius
+
+    def dwell(x, y):  # (N,) points against each disc's sweep over [t_end, t_end + dwell]
+        d = np.full(x.shape, np.inf)
+        for k in range(len(orad)):
+            if omask[k]:
+                vel = ovel[k] if c.predict_obstacles else np.zeros(2)
+                a = opos[k] + vel * t_end
+                ab = vel * c.dwell_horizon
+                f = np.clip(((x - a[0]) * ab[0] + (y - a[1]) * ab[1]) / max(ab @ ab, 1e-12), 0, 1)
+                d = np.minimum(d, np.hypot(x - a[0] - f * ab[0], y - a[1] - f * ab[1]) - orad[k])
+        return d - c.obstacle_margin - c.robot_radius
+
+    def margin(c0):
+        h = c.hard_margin
+        return min(h, max(c0 - 0.02, min(c0, h / 2)))
+
+    x, y, th = arcs(V, W, t)
+    c_s, c_o = static(x, y), obstacle(x, y, t)
+    min_o = c_o.min(axis=1)
+    if c.dwell_horizon > 0:
+        min_o = np.minimum(min_o, dwell(x[:, -1], y[:, -1]))
+    m_s = margin(float(static(np.array(pose[0]), np.array(pose[1]))))
+    m_o = margin(float(obstacle(np.array(pose[0]), np.array(pose[1]), 0.0)))
+    bad = c_s < m_s
     first = np.where(bad.any(axis=1), bad.argmax(axis=1), c.horizon)
-    ok = (V * V <= 2 * c.a_max * np.abs(V) * first * c.dt) | (first == c.horizon)
-    adm = ok & ~bad[:, 0]
+    static_ok = ((V * V <= 2 * c.a_max * np.abs(V) * first * c.dt) | (first == c.horizon)) & (
+        ~bad[:, 0])
+    adm = static_ok & (min_o >= m_o)
+    clear = np.minimum(c_s.min(axis=1), min_o)
     target = local_goal if c.heading_to_key_node else goal
     bearing = np.arctan2(target[1] - y[:, -1], target[0] - x[:, -1])
     diff = np.mod(bearing - th[:, -1] + np.pi, 2 * np.pi) - np.pi
     heading = 1 - np.abs(diff) / np.pi
-    dist = np.clip(clear.min(axis=1) - params["safety_distance"], 0, c.sensor_range)
-    vel_t = (V - c.v_min) / (c.v_max - c.v_min)
+    d_soft, cap = params["safety_distance"], params["clearance_cap"]
+    low = -2.0 * (2 * c.robot_radius + c.obstacle_margin + d_soft)
+    e = clear - d_soft
+    dist = np.clip(np.minimum(e, cap) + np.minimum(e, 0.0), low, cap) - low
+    span = c.v_max - c.v_min
+    if speed_limit is None:
+        vel_t = (V - c.v_min) / span
+    else:
+        vr = np.clip(speed_limit, c.v_min, c.v_max)
+        vel_t = np.clip((vr - c.v_min - np.abs(V - vr)) / span, 0.0, 1.0)
     alpha = params["alpha"]
     if c.density_scaled_alpha:
         r = np.floor(c.sensor_range / res)
@@ -130,13 +174,29 @@ def numpy_dwa_step(params: dict, config: DWAConfig, pose, velocity, local_goal, 
         full = (2 * r + 1) ** 2
         blocked = occ[y0:y1, x0:x1].sum() + full - (x1 - x0) * (y1 - y0)
         alpha = alpha * np.exp(params["density_factor"] * (c.density_reference - blocked / full))
-    if not adm.any():  # recovery: brake, turn toward the target (back-off test omitted)
+    if not adm.any():  # recovery (jaxnav.dwa.step)
         err = np.mod(np.arctan2(target[1] - pose[1], target[0] - pose[0]) - pose[2] + np.pi,
                      2 * np.pi) - np.pi
         rate = min(c.omega_max, np.sqrt(2 * c.alpha_max * abs(err)))
-        return np.array([np.clip(0.0, v_lo, v_hi), np.clip(np.sign(err) * rate, w_lo, w_hi)])
+        w_turn = np.clip(np.sign(err) * rate, w_lo, w_hi)
+        v_brake = np.clip(0.0, v_lo, v_hi)
+        stopped = abs(velocity[0]) <= c.a_max * c.dt + 1e-6
+        xb, yb, _ = arcs(np.array([v_brake]), np.array([w_turn]), t)
+        binds = obstacle(xb, yb, t).min() <= static(xb, yb).min()
+        if stopped and not binds and abs(err) > c.recovery_turn_error:
+            return np.array([v_brake, w_turn])
+        kappa = velocity[1] / velocity[0] if abs(velocity[0]) > 1e-6 else 0.0
+        if not stopped and (not binds or not static_ok.any()):
+            return np.array([v_brake, np.clip(kappa * v_brake, w_lo, w_hi)])
+        i = int(np.argmax(np.where(static_ok, clear, -np.inf)))
+        return np.array([V[i], W[i]])  # (back-off, v_min < 0, not in the bench's config)
     norm = lambda a: a / a[adm].sum() if a[adm].sum() > 0 else np.zeros_like(a)
-    score = alpha * norm(heading) + params["delta"] * norm(dist) + params["gamma"] * norm(vel_t)
+    if c.normalisation == "range":
+        lo, hi = dist[adm].min(), dist[adm].max()
+        dist_n = (dist - lo) / (max(hi - lo, params["clearance_range"]) * adm.sum())
+    else:
+        dist_n = norm(dist)
+    score = alpha * norm(heading) + params["delta"] * dist_n + params["gamma"] * norm(vel_t)
     i = np.argmax(np.where(adm, score, -np.inf))
     return np.array([V[i], W[i]])
 

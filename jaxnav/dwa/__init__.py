@@ -15,15 +15,23 @@ from jaxnav.dwa.scoring import (
                                 score_candidates,
                                 static_clearance,
 )
-from jaxnav.dwa.step import dwa_step, recovery_control, select_candidate
-from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams, Obstacles, RobotState, StaticWorld
+from jaxnav.dwa.step import Recovery, dwa_step, recovery, recovery_control, select_candidate
+from jaxnav.dwa.types import (
+    RECOVERY_MODES,
+    DWAConfig,
+    DWAOutput,
+    DWAParams,
+    Obstacles,
+    RobotState,
+    StaticWorld,
+)
 from jaxnav.dwa.window import WindowBounds, dynamic_window, window_axes, window_bounds
 from jaxnav.dwa.world import stack_static_worlds, static_world_from_grid, static_world_shape
 
 __all__ = [
-    "CandidateGeometry", "CandidateScores", "DWAConfig", "DWAOutput", "DWAParams", "Obstacles",
+    "RECOVERY_MODES", "CandidateGeometry", "CandidateScores", "DWAConfig", "DWAOutput", "DWAParams", "Obstacles",
     "RobotState", "StaticWorld", "WindowBounds", "candidate_geometry", "clearance_at",
-    "combine_scores", "dwa_step", "dynamic_window", "integrate", "local_density", "recovery_control",
+    "combine_scores", "dwa_step", "dynamic_window", "integrate", "local_density", "Recovery", "recovery", "recovery_control",
     "rollout", "score_candidates", "select_candidate", "stack_static_worlds",
     "static_clearance", "static_world_from_grid", "static_world_shape", "window_axes",
     "window_bounds", "wrap_angle",

@@ -14,31 +14,66 @@ Written for one robot; ``vmap`` at the call site. Conventions (one for the whole
   walls, which would void the admissibility guarantee below. ``cell(p)`` is the nearest cell
   centre (round-to-nearest-even of ``p / res - 1/2``): the cell containing ``p`` except exactly on
   a boundary, where either neighbour gives a valid bound;
-- dynamic obstacles: ``|p - c_k(t)| - r_k`` for each masked disc, its centre ``c_k(t) = c_k +
-  u_k t`` predicted at the point's time from its current velocity when
-  ``config.predict_obstacles``, else ``c_k`` (seen where it is now);
+- dynamic obstacles: ``|p - c_k(t)| - r_k - obstacle_margin`` for each masked disc, its centre
+  ``c_k(t) = c_k + u_k t`` predicted at the point's time from its current velocity when
+  ``config.predict_obstacles``, else ``c_k`` (seen where it is now). ``config.obstacle_margin``
+  (m) makes sensed obstacles count larger than they are: their motion is a prediction (a weaving
+  obstacle's straight-line one errs by decimetres over the horizon), the map is not, so both
+  margins below hold against obstacles with this much more room;
 
 minus ``config.robot_radius``; negative means contact. A candidate's clearance is the minimum over
 its horizon.
 
-**Admissibility** (Fox, Burgard & Thrun 1997): the robot must be able to brake before the first
-contact on the trajectory. With ``d_c`` the arc length to the last sample before the first sample
-of negative clearance (infinite when the whole horizon is clear), a candidate is admissible iff
-``v^2 <= 2 a_max d_c`` and its first sample (t = dt) has clearance >= 0. The robot is a disc, so
-turning never causes contact and no angular analogue is needed. Contact beyond the horizon is not
-seen (``d_c`` infinite).
+**Admissibility** (Fox, Burgard & Thrun 1997, with hard margins). Margins (:func:`relaxed_margin`):
+``m = min(h, max(c_0 - s, min(c_0, h / 2)))`` with ``h = config.hard_margin``, ``s =``
+:data:`MARGIN_SLACK` (2 cm) and ``c_0`` the clearance (bound) at the pose now (t = 0), computed
+separately against the map (``m_s``) and against the obstacles (``m_o``). Normally ``m = h``; a
+robot already within ``h + s`` (a start by a wall, an obstacle that came close) may lose ``s``
+(the bound's own error, which would otherwise freeze it where it stands) but not go below
+``h / 2``, and one already below ``h / 2`` may get no closer than it is. A candidate is
+admissible iff
+
+- **map**: the robot can brake before the first rollout sample whose static clearance is below
+  ``m_s`` (Fox's rule: with ``d_c`` the arc length to the last sample before it, infinite when
+  the whole horizon keeps the margin, ``v^2 <= 2 a_max d_c``), and its first sample (t = dt)
+  keeps ``m_s``. The robot is a disc, so turning never causes contact and no angular analogue is
+  needed; braking along the same arc reaches only points already checked. Contact beyond the
+  horizon is not seen;
+- **obstacles**: the whole rollout keeps ``m_o`` from every sensed obstacle, predicted along
+  the rollout's own timing. Braking is no defence against something that moves into the robot
+  (Fox's rule would accept a slow candidate that a head-on obstacle runs over two seconds
+  later), so a candidate the prediction says will come too close at any time of the horizon is
+  out; when that leaves nothing, recovery picks the least bad (:mod:`jaxnav.dwa.step`).
 
 **Terms** (all maximised, each >= 0):
 
-- ``heading = 1 - |wrap(bearing(end -> target) - theta_end)| / pi`` in [0, 1], target = the next
-  key node (``local_goal``) when ``config.heading_to_key_node`` else the final ``goal``;
-- ``dist = clip(clearance - safety_distance, 0, sensor_range)`` m: only clearance beyond the safety
-  margin earns score; a candidate inside the margin scores 0 (but stays admissible if it can brake);
+- ``heading = 1 - |wrap(bearing(end -> target) - theta_end)| / pi`` in [0, 1]: the heading error
+  at the rollout's end with respect to the bearing from the rollout's end to the target; target =
+  the next key node (``local_goal``) when ``config.heading_to_key_node`` else the final ``goal``;
+- ``dist`` (m, :func:`dist_term`): with ``e = clearance - safety_distance``, ``min(e, cap) +
+  min(e, 0)``, floored at its value for ``clearance = -(2 robot_radius + obstacle_margin)`` (the
+  robot's centre inside an obstacle disc of its own size) and shifted by it so that it is >= 0. Every trajectory farther than ``D + cap`` from everything scores the same (the
+  classic DWA cap); below that the score falls with the clearance, twice as fast inside the soft
+  margin D (such a trajectory stays admissible while it keeps the hard margin and can brake), and
+  on into predicted overlap, so that among candidates that all come too close -- a head-on
+  obstacle that every rollout is predicted to touch -- the least overlap still wins;
 - ``velocity = (v - v_min) / (v_max - v_min)`` in [0, 1] (``= v / v_max`` for the paper's
-  ``v_min = 0``; reversing ranks below standing still).
+  ``v_min = 0``; reversing ranks below standing still). With a speed limit ``v_ref`` (the
+  simulator passes :func:`approach_speed` to the improved DWA: slow down before a key node where
+  the route turns, since at 20 deg/s a robot at 1 m/s turns on a 2.9 m radius), the term is
+  folded there: ``velocity = (v_ref - v_min - |v - v_ref|) / (v_max - v_min)``, the paper's values
+  below ``v_ref`` and falling at the same slope above it.
 
-**Normalisation** (the paper's sigma): each term is divided by its sum over the admissible
-candidates (zero when that sum is zero), so each normalised term sums to 1 over the admissible set.
+**Normalisation** (the paper's sigma, the clearance sum floored): heading and velocity are
+divided by their sums over the admissible candidates, dist by ``max(sum, clearance_floor *
+n_admissible * dist_max)`` (each zero when its denominator is zero; ``dist_max`` the term's
+largest value, :func:`dist_max`). With ``clearance_floor
+= 0`` this is the paper's sigma exactly (each normalised term sums to 1 over the admissible set).
+The floor acts only when dist is small for most candidates (clearance a little above D), where
+plain sigma turns millimetres of clearance into a full-weight preference: a robot a little beyond
+the soft margin would always pick the shortest, slowest rollout and stop. Heading and velocity
+keep plain sigma on purpose: at rest the velocity term's relative spread is large, which is what
+gets a stopped robot going again.
 
 **Density-scaled alpha** (improved DWA, ``config.density_scaled_alpha``): ``rho`` = blocked-cell
 fraction of the ``(2r+1)^2``-cell square centred on the robot's cell, ``r = floor(sensor_range /
@@ -94,19 +129,23 @@ class CandidateGeometry(NamedTuple):
 
     controls: jax.Array  # shape=(N, 2), float32: v m/s, omega rad/s (v-major window grid)
     rollouts: jax.Array  # shape=(N, T, 3), float32: x m, y m, theta rad at t = dt..T*dt
-    clearance: jax.Array  # shape=(N,), float32, m: min clearance over the horizon
-    contact_distance: jax.Array  # shape=(N,), float32, m: d_c (inf when the horizon is clear)
-    admissible: jax.Array  # shape=(N,), bool: can brake before first contact, first step clear
+    clearance: jax.Array  # shape=(N,), float32, m: min clearance over the horizon (both kinds)
+    contact_distance: jax.Array  # shape=(N,), float32, m: d_c to the static margin (inf: never)
+    admissible: jax.Array  # shape=(N,), bool: can brake before the hard margin, first step keeps it
     heading: jax.Array  # shape=(N,), float32 in [0, 1]: raw heading term
     velocity: jax.Array  # shape=(N,), float32 in [0, 1]: raw velocity term
     density: jax.Array  # shape=(), float32 in [0, 1]: local blocked-cell fraction rho
+    current_clearance: jax.Array  # shape=(), float32, m: clearance bound at the pose now
+    static_clearance: jax.Array  # shape=(N,), float32, m: min over the horizon, static map only
+    obstacle_clearance: jax.Array  # shape=(N,), m: min over the horizon, obstacles (+ margin)
+    static_admissible: jax.Array  # shape=(N,), bool: the map part of admissibility alone
 
 
 class CandidateScores(NamedTuple):
     """Per-candidate scores of one DWA step (see the module docstring for conventions)."""
 
     geometry: CandidateGeometry
-    dist: jax.Array  # shape=(N,), float32, m: raw clearance term (margin excess, capped)
+    dist: jax.Array  # shape=(N,), float32, m: raw clearance term (soft-margin excess, capped)
     heading_n: jax.Array  # shape=(N,), float32: heading normalised over admissible candidates
     dist_n: jax.Array  # shape=(N,), float32
     velocity_n: jax.Array  # shape=(N,), float32
@@ -214,12 +253,55 @@ def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles
     return out
 
 
+def dwell_clearance(px: jax.Array, py: jax.Array, t0: float, t1: float,
+                    obstacles: Obstacles, predict: bool) -> jax.Array:
+    """Distance (m) from points (``px``, ``py``, same shape) to the nearest masked obstacle disc
+    over the time interval ``[t0, t1]`` (s): the point against the segment each centre sweeps,
+    ``c_k + u_k t`` for t in it (only ``c_k`` without ``predict``). ``_FAR``-ish when none."""
+    pos, vel, rad = _parked(obstacles, predict)
+    out = None
+    for k in range(pos.shape[0]):
+        ax = pos[k, 0] + vel[k, 0] * t0
+        ay = pos[k, 1] + vel[k, 1] * t0
+        bx = vel[k, 0] * (t1 - t0)
+        by = vel[k, 1] * (t1 - t0)
+        ex = px - ax
+        ey = py - ay
+        bb = bx * bx + by * by
+        u = jnp.clip((ex * bx + ey * by) / jnp.maximum(bb, _TINY2), 0.0, 1.0)
+        dx = ex - u * bx
+        dy = ey - u * by
+        d = jnp.sqrt(dx * dx + dy * dy + _TINY2) - rad[k]
+        out = d if out is None else _select_min(out, d)
+    return out
+
+
 def clearance_at(px: jax.Array, py: jax.Array, times: jax.Array, config: DWAConfig,
                  world: StaticWorld, obstacles: Obstacles) -> jax.Array:
-    """Clearance (m) of the robot disc at points ``px, py`` at ``times`` (s, broadcastable)."""
+    """Clearance (m) of the robot disc at points ``px, py`` at ``times`` (s, broadcastable);
+    obstacle discs count ``config.obstacle_margin`` larger."""
     d = static_clearance(px, py, world)
-    d = _select_min(d, obstacle_clearance(px, py, times, obstacles, config.predict_obstacles))
+    d = _select_min(d, obstacle_clearance(px, py, times, obstacles, config.predict_obstacles)
+                    - config.obstacle_margin)
     return d - config.robot_radius
+
+
+def segment_clearance(a: jax.Array, b: jax.Array, world: StaticWorld, samples: int) -> jax.Array:
+    """Lower bound (m) on the distance from the segment ``[a, b]`` (shape=(2,) each, m) to the
+    nearest blocked cell square (outside the map counts as blocked).
+
+    ``samples`` (static) points at the centres of equal pieces, each bound by
+    :func:`static_clearance` minus half a piece (the true distance is 1-Lipschitz along the
+    segment). Shape=(), float32.
+    """
+    f = jnp.asarray((np.arange(samples, dtype=np.float32) + 0.5) / samples)  # shape=(S,)
+    a = jnp.asarray(a, jnp.float32)
+    b = jnp.asarray(b, jnp.float32)
+    px = a[0] + f * (b[0] - a[0])
+    py = a[1] + f * (b[1] - a[1])
+    d = b - a
+    half_piece = 0.5 * jnp.sqrt(jnp.sum(d * d) + _TINY2) / samples
+    return jnp.min(static_clearance(px, py, world)) - half_piece
 
 
 # ---------------------------------------------------------------------------------- density
@@ -268,27 +350,58 @@ def heading_term(end_xy: jax.Array, end_theta: jax.Array, target: jax.Array) -> 
     return 1.0 - jnp.abs(diff) / jnp.pi
 
 
-def velocity_term(v: jax.Array, config: DWAConfig) -> jax.Array:
-    """``(v - v_min) / (v_max - v_min)`` clipped to [0, 1] (1 everywhere if the range is empty)."""
+def velocity_term(v: jax.Array, config: DWAConfig, v_ref=None) -> jax.Array:
+    """The paper's ``(v - v_min) / (v_max - v_min)``, folded at the reference speed ``v_ref``
+    (m/s, shape (); default ``v_max``, where the fold changes nothing): ``(v_ref - v_min - |v -
+    v_ref|) / (v_max - v_min)``, clipped to [0, 1] (1 everywhere if the range is empty).
+
+    Folding keeps the paper's values below ``v_ref`` -- small at rest, so that under the sigma
+    normalisation the term's relative spread, and with it the urge to get going, is large -- and
+    lets them fall off at the same slope above it.
+    """
     span = config.v_max - config.v_min
     if span <= 0:
         return jnp.ones_like(v)
-    return jnp.clip((v - config.v_min) / span, 0.0, 1.0)
+    if v_ref is None:
+        return jnp.clip((v - config.v_min) / span, 0.0, 1.0)
+    v_ref = jnp.clip(jnp.asarray(v_ref, jnp.float32), config.v_min, config.v_max)
+    return jnp.clip((v_ref - config.v_min - jnp.abs(v - v_ref)) / span, 0.0, 1.0)
 
 
-def dist_term(clearance: jax.Array, safety_distance: jax.Array, cap: float) -> jax.Array:
-    """Clearance beyond the safety margin, m, clipped to ``[0, cap]``."""
-    return jnp.clip(clearance - safety_distance, 0.0, cap)
+def dist_term(clearance: jax.Array, safety_distance: jax.Array, cap, robot_radius,
+              obstacle_margin=0.0) -> jax.Array:
+    """The clearance term (m, >= 0; module docstring): ``e = clearance - D`` capped at ``cap``,
+    falling at twice the rate below 0 (inside the soft margin), floored at ``clearance = -(2 r +
+    obstacle_margin)`` (the robot's centre inside an obstacle of its own size), shifted to start
+    at 0. Its largest value is :func:`dist_max`."""
+    e = clearance - safety_distance
+    low = _dist_low(safety_distance, robot_radius, obstacle_margin)
+    return jnp.clip(jnp.minimum(e, cap) + jnp.minimum(e, 0.0), low, cap) - low
 
 
-def normalise(term: jax.Array, admissible: jax.Array) -> jax.Array:
-    """The paper's sigma: ``term / sum(term over admissible)``; zero when that sum is zero.
+def _dist_low(safety_distance, robot_radius, obstacle_margin):
+    return -2.0 * (2.0 * robot_radius + obstacle_margin + safety_distance)
+
+
+def dist_max(safety_distance, cap, robot_radius, obstacle_margin=0.0):
+    """The largest value of :func:`dist_term` (m): ``cap + 2 (2 r + obstacle_margin + D)``."""
+    return cap - _dist_low(safety_distance, robot_radius, obstacle_margin)
+
+
+def normalise(term: jax.Array, admissible: jax.Array, floor=0.0, term_max=1.0) -> jax.Array:
+    """The paper's sigma, floored: ``term / max(sum(term over admissible), floor * n * term_max)``
+    with ``n`` the admissible count; zero when that denominator is zero.
 
     ``term``: shape ``(..., N)``, normalised along the last axis; ``admissible`` broadcasts to it.
+    ``floor = 0`` is the paper's sigma (``term / sum``). (:func:`combine_scores` does the same for
+    its three terms in one reduction; this is the readable form.)
     """
-    total = jnp.sum(jnp.where(admissible, term, 0.0), axis=-1, keepdims=True)
-    ok = total > 0
-    return jnp.where(ok, term / jnp.where(ok, total, 1.0), 0.0)
+    adm = jnp.broadcast_to(admissible, term.shape)
+    total = jnp.sum(jnp.where(adm, term, 0.0), axis=-1, keepdims=True)
+    count = jnp.sum(adm.astype(term.dtype), axis=-1, keepdims=True)
+    den = jnp.maximum(total, floor * count * term_max)
+    ok = den > 0
+    return jnp.where(ok, term / jnp.where(ok, den, 1.0), 0.0)
 
 
 # ---------------------------------------------------------------------------------- candidates
@@ -298,9 +411,26 @@ def heading_target(config: DWAConfig, local_goal: jax.Array, goal: jax.Array) ->
     return jnp.asarray(target, jnp.float32)
 
 
+#: How much clearance (m) a rollout may lose against the pose's own when the robot is already
+#: inside the hard margin: about the clearance bound's own error at 5 cm sub-cells.
+MARGIN_SLACK = 0.02
+
+
+def relaxed_margin(here: jax.Array, hard_margin: float) -> jax.Array:
+    """The margin a rollout must keep (m) given the clearance ``here`` at the pose now:
+    ``min(h, max(here - slack, min(here, h / 2)))`` (module docstring)."""
+    h = hard_margin
+    return jnp.minimum(h, jnp.maximum(here - MARGIN_SLACK, jnp.minimum(here, 0.5 * h)))
+
+
 def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
-                       world: StaticWorld, obstacles: Obstacles) -> CandidateGeometry:
+                       world: StaticWorld, obstacles: Obstacles,
+                       speed_limit: jax.Array | None = None) -> CandidateGeometry:
     """Roll out every window candidate and evaluate clearance, admissibility, heading, velocity.
+
+    ``speed_limit`` (m/s, shape (), optional): the velocity term's reference speed
+    (:func:`velocity_term`; None = ``v_max``, the paper's term), e.g.
+    :func:`jaxnav.sim.episode.approach_speed`.
 
     The rollout is closed-form and separable: positions are ``xy + v_i * chord(omega_j, t)``, so the
     trigonometry costs ``n_omega * T`` evaluations and each of the ``n_v * n_omega * T`` points
@@ -316,27 +446,52 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     v3 = vs[:, None, None]
     px = pose[0] + v3 * chx[None]  # shape=(nv, nw, T), m
     py = pose[1] + v3 * chy[None]
-    c = clearance_at(px, py, times, config, world, obstacles)  # shape=(nv, nw, T), m
+    r = config.robot_radius
+    c_s = static_clearance(px, py, world) - r  # shape=(nv, nw, T), m
+    c_o = obstacle_clearance(px, py, times, obstacles, config.predict_obstacles) \
+        - (config.obstacle_margin + r)
 
     n = nv * nw
     controls = jnp.stack([jnp.broadcast_to(vs[:, None], (nv, nw)),
                           jnp.broadcast_to(ws[None, :], (nv, nw))], axis=-1).reshape(n, 2)
     v = controls[:, 0]
-    # One pass over the horizon gives both the minimum clearance and the number of samples before
-    # the first contact (T when none): a single variadic reduce is the only consumer of the
-    # per-point pipeline, so XLA fuses that pipeline into it instead of materialising pieces.
+    # The hard margins, shrinking to 0 as the clearance now falls from 2 to 1 margins and to the
+    # clearance itself below 0 (module docstring): the bound's own error would otherwise freeze
+    # a robot that starts by a wall.
+    zero_t = jnp.zeros((1,), jnp.float32)
+    here_s = static_clearance(pose[0:1], pose[1:2], world)[0] - r
+    here_o = obstacle_clearance(pose[0:1], pose[1:2], zero_t, obstacles,
+                                config.predict_obstacles)[0] - (config.obstacle_margin + r)
+    m_s = relaxed_margin(here_s, config.hard_margin)
+    m_o = relaxed_margin(here_o, config.hard_margin)
+    # One pass over the horizon gives the minimum clearances and the number of samples before the
+    # first static point inside the margin (T when none): a single variadic reduce is the only
+    # consumer of the per-point pipeline, so XLA fuses that pipeline into it instead of
+    # materialising pieces.
     step_idx = jnp.asarray(np.arange(steps, dtype=np.float32)).reshape(1, 1, steps)
-    key = jnp.where(c < 0, step_idx, float(steps))
-    clearance, clear_steps = jax.lax.reduce(
-        (c, key), (jnp.float32(jnp.inf), jnp.float32(steps)),
-        lambda a, b: (jnp.minimum(a[0], b[0]), jnp.minimum(a[1], b[1])), (2,))
-    clearance = clearance.reshape(n)
+    key = jnp.where(c_s < m_s, step_idx, float(steps))
+    min_s, clear_steps, min_o = jax.lax.reduce(
+        (c_s, key, c_o), (jnp.float32(jnp.inf), jnp.float32(steps), jnp.float32(jnp.inf)),
+        lambda a, b: (jnp.minimum(a[0], b[0]), jnp.minimum(a[1], b[1]),
+                      jnp.minimum(a[2], b[2])), (2,))
+    min_s = min_s.reshape(n)
+    min_o = min_o.reshape(n)
+    if config.dwell_horizon > 0:
+        # Where a rollout ends the robot may have to stand: it must not be in the way of what
+        # an obstacle sweeps over the next dwell_horizon seconds (one capsule per obstacle).
+        t_end = float(steps * dt)
+        dwell = dwell_clearance(px[:, :, -1], py[:, :, -1], t_end, t_end + config.dwell_horizon,
+                                obstacles, config.predict_obstacles).reshape(n) \
+            - (config.obstacle_margin + r)
+        min_o = _select_min(min_o, dwell)
+    clearance = _select_min(min_s, min_o)
     clear_steps = clear_steps.reshape(n)
     hit = clear_steps < steps
     contact_distance = jnp.where(hit, jnp.abs(v) * clear_steps * dt, jnp.inf)
     can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * jnp.abs(v) * clear_steps * dt, True)
-    first_clear = clear_steps > 0  # the first sample (t = dt) has clearance >= 0
-    admissible = can_brake & first_clear
+    first_clear = clear_steps > 0  # the first sample (t = dt) keeps the static margin
+    static_ok = can_brake & first_clear
+    admissible = static_ok & (min_o >= m_o)
 
     theta = pose[2] + ws[:, None] * times[None, :]  # shape=(nw, T), rad (unwrapped)
     end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
@@ -348,8 +503,11 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     density = local_density(pose[:2], world, config.sensor_range)
     return CandidateGeometry(controls=controls, rollouts=rollouts, clearance=clearance,
                              contact_distance=contact_distance,
+                             current_clearance=_select_min(here_s, here_o),
+                             static_clearance=min_s, obstacle_clearance=min_o,
+                             static_admissible=static_ok,
                              admissible=admissible, heading=heading,
-                             velocity=velocity_term(v, config), density=density)
+                             velocity=velocity_term(v, config, speed_limit), density=density)
 
 
 def combine_scores(params: DWAParams, config: DWAConfig,
@@ -360,13 +518,25 @@ def combine_scores(params: DWAParams, config: DWAConfig,
     relaxation can reuse it and replace the argmax by a softmax over ``score``.
     """
     adm = geometry.admissible
-    dist = dist_term(geometry.clearance, params.safety_distance, config.sensor_range)
+    cap = jnp.asarray(params.clearance_cap, jnp.float32)
+    dist = dist_term(geometry.clearance, params.safety_distance, cap, config.robot_radius,
+                     config.obstacle_margin)
     # One reduction for the three sums and the admissible count (fewer kernels per step).
     terms = jnp.stack([geometry.heading, dist, geometry.velocity, jnp.ones_like(dist)])
     totals = jnp.sum(jnp.where(adm[None, :], terms, 0.0), axis=-1, keepdims=True)  # shape=(4, 1)
+    count = totals[3:4]  # shape=(1, 1): admissible candidates
     ok = totals > 0
     heading_n, dist_n, velocity_n, _ = jnp.where(ok, terms / jnp.where(ok, totals, 1.0), 0.0)
     n_admissible = totals[3, 0].astype(jnp.int32)
+    if config.normalisation == "range":
+        # dist by its range over the admissible candidates (at least clearance_range), scaled by
+        # 1 / n_admissible like the summed terms (module docstring).
+        big = jnp.float32(1e30)
+        lo = jnp.min(jnp.where(adm, dist, big))
+        hi = jnp.max(jnp.where(adm, dist, -big))
+        span = jnp.maximum(hi - lo, params.clearance_range)
+        n_adm = jnp.maximum(count[0, 0], 1.0)
+        dist_n = jnp.where(count[0, 0] > 0, (dist - lo) / (span * n_adm), 0.0)
     alpha_eff = scaled_alpha(params, config, geometry.density)
     score = alpha_eff * heading_n + params.delta * dist_n + params.gamma * velocity_n
     return CandidateScores(geometry=geometry, dist=dist, heading_n=heading_n, dist_n=dist_n,
@@ -376,9 +546,10 @@ def combine_scores(params: DWAParams, config: DWAConfig,
 
 def score_candidates(params: DWAParams, config: DWAConfig, state: RobotState,
                      local_goal: jax.Array, goal: jax.Array, world: StaticWorld,
-                     obstacles: Obstacles) -> CandidateScores:
+                     obstacles: Obstacles, speed_limit: jax.Array | None = None
+                     ) -> CandidateScores:
     """Per-candidate rollouts, admissibility and scores of one DWA step (same arguments as
     :func:`jaxnav.dwa.step.dwa_step`). Unused fields (e.g. ``rollouts``) cost nothing under jit."""
     target = heading_target(config, local_goal, goal)
-    geometry = candidate_geometry(config, state, target, world, obstacles)
+    geometry = candidate_geometry(config, state, target, world, obstacles, speed_limit)
     return combine_scores(params, config, geometry)

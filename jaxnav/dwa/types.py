@@ -16,31 +16,74 @@ import jax.numpy as jnp
 
 from jaxnav.errors import ConfigError
 
+#: How the clearance term may be normalised (``DWAConfig.normalisation``).
+NORMALISATIONS = ("range", "sum")
+
+#: :meth:`DWAParams.default` values (plain floats).
+_DEFAULTS = dict(alpha=0.05, delta=0.2, gamma=0.1, safety_distance=0.15, density_factor=1.0,
+                 goal_tolerance=0.3, key_node_switch=0.6, clearance_cap=0.15, clearance_range=0.1,
+                 corner_radius=0.7, caution_speed=0.2, caution_gap=1.0, lookahead=1.0)
+
 
 class DWAParams(NamedTuple):
     """Traced DWA parameters. Every leaf is a float32 scalar (or a batch of them under vmap).
 
-    Defaults are the paper's baseline weights (section IV.B: alpha 0.05, delta 0.2, gamma 0.1).
+    The scoring weights default to the paper's baseline (section IV.B: alpha 0.05, delta 0.2,
+    gamma 0.1): with the clearance cap and the floored normalisation of
+    :mod:`jaxnav.dwa.scoring` they steer sensibly, so :meth:`default` and :meth:`paper` share
+    them. What the paper does not give is ours, each a named leaf:
+
+    - ``safety_distance`` D, the *soft* margin: only clearance beyond D earns clearance score
+      (a trajectory inside it scores 0 there but stays admissible while it can brake before the
+      *hard* margin, ``DWAConfig.hard_margin``).
+    - ``clearance_cap``: clearance more than this beyond D earns no more (the classic DWA cap,
+      2 obstacle radii in the reference MATLAB code the paper's weights come from). Without it a
+      warehouse aisle, where walls are always within the sensor range, makes every step a
+      clearance contest that slow, short rollouts win: the robot stops.
+    - ``clearance_range`` (m): with ``DWAConfig.normalisation = "range"`` (our default) the
+      clearance term is normalised by its spread over the admissible candidates, at least this
+      much: the paper's sum makes its influence depend on an arbitrary offset (plain clearance
+      near 0 turns millimetres into a full-weight preference and stops the robot; shifted to stay
+      positive it can no longer steer it round an obstacle).
+    - ``corner_radius``: the improved DWA's velocity term peaks at the speed from which the robot
+      can still slow down to turn at the next key node on an arc of about this radius
+      (:func:`jaxnav.sim.episode.approach_speed`); ``caution_speed`` / ``caution_gap``: and no
+      faster than this near a moving obstacle on a collision course (same function).
     """
 
     alpha: jax.Array  # shape=(), heading-term weight
     delta: jax.Array  # shape=(), clearance-term weight
     gamma: jax.Array  # shape=(), velocity-term weight
-    safety_distance: jax.Array  # shape=(), m: clearance margin kept from obstacles
+    safety_distance: jax.Array  # shape=(), m: soft clearance margin D (scored, not a constraint)
     density_factor: jax.Array  # shape=(), how strongly local obstacle density scales alpha
     goal_tolerance: jax.Array  # shape=(), m: episode succeeds within this of the goal
     key_node_switch: jax.Array  # shape=(), m: advance to the next key node within this
+    clearance_cap: jax.Array  # shape=(), m: clearance beyond D + cap scores as D + cap
+    clearance_range: jax.Array  # shape=(), m: least range dist is normalised by (see above)
+    corner_radius: jax.Array  # shape=(), m: turn radius the approach speed to a corner allows
+    caution_speed: jax.Array  # shape=(), m/s: speed near a moving obstacle on a collision course
+    caution_gap: jax.Array  # shape=(), m: gap to it by which the robot is down to caution_speed
+    lookahead: jax.Array  # shape=(), m: heading target this far along the route (0: the node)
 
     @classmethod
     def default(cls, **overrides) -> DWAParams:
-        values = dict(alpha=0.05, delta=0.2, gamma=0.1, safety_distance=0.3,
-                      density_factor=1.0, goal_tolerance=0.3, key_node_switch=0.6)
+        """Our defaults: the paper's weights, margins and knobs chosen on warehouse scenarios
+        (``scripts/measure_navigation.py``)."""
+        values = dict(_DEFAULTS)
         unknown = set(overrides) - set(values)
         if unknown:
             raise ConfigError(f"unknown parameter(s) {sorted(unknown)}; known: {sorted(values)}",
                               field=sorted(unknown)[0])
         values.update(overrides)
         return cls.from_dict(values)
+
+    @classmethod
+    def paper(cls, **overrides) -> DWAParams:
+        """The paper's section IV.B weights (alpha 0.05, delta 0.2, gamma 0.1); the rest as
+        :meth:`default`. Our defaults keep the paper's weights, so this equals :meth:`default`
+        unless those change; the paper's sigma for the clearance term is
+        ``DWAConfig(normalisation="sum")``."""
+        return cls.default(**{"alpha": 0.05, "delta": 0.2, "gamma": 0.1, **overrides})
 
     @classmethod
     def from_dict(cls, values: dict, *, file=None) -> DWAParams:
@@ -66,6 +109,8 @@ class DWAParams(NamedTuple):
                               file=file, field="alpha")
         if out["goal_tolerance"] <= 0:
             raise ConfigError("must be > 0", file=file, field="goal_tolerance")
+        if out["clearance_range"] <= 0:
+            raise ConfigError("must be > 0", file=file, field="clearance_range")
         return cls(**{k: jnp.float32(v) for k, v in out.items()})
 
     def to_dict(self) -> dict:
@@ -96,15 +141,38 @@ class DWAConfig:
     # Local blocked-cell fraction at which density scaling leaves alpha unchanged (improved DWA:
     # alpha_eff = alpha * exp(density_factor * (density_reference - rho))); in [0, 1].
     density_reference: float = 0.2
+    # Hard margin (m) of admissibility: a candidate is admissible iff the robot can still brake
+    # before the first rollout sample whose clearance is below it (and the first sample is not).
+    # A margin > 0 keeps float error, the simulator's exact-vs-bound gap and sinusoidal obstacles'
+    # mispredicted turns from becoming contact. Static: it fixes the admissible set, which the
+    # differentiable relaxation treats as given.
+    hard_margin: float = 0.05
+    # Sensed obstacle discs count this much larger (m) in the DWA's clearance (predictions err;
+    # the static map does not): both the hard and the soft margin hold against them with this
+    # much more room. The simulator's contact check uses the true radii.
+    obstacle_margin: float = 0.15
+    # Obstacles are also checked against each rollout's end point over this many seconds after
+    # the horizon (s; 0 = off): a robot that stops there must not stand in an obstacle's way.
+    dwell_horizon: float = 3.0
+    # How the clearance term is normalised over the admissible candidates: "range" (by its
+    # spread, at least DWAParams.clearance_range; our default) or "sum" (by its sum, the paper's
+    # sigma as for the other two terms). See jaxnav.dwa.scoring.
+    normalisation: str = "range"
+    # Recovery (no admissible candidate): turn in place toward the target when the bearing error
+    # exceeds this (rad), otherwise wait / evade (see jaxnav.dwa.step).
+    recovery_turn_error: float = math.radians(10.0)
     # Variant switches (traditional DWA = all False).
     heading_to_key_node: bool = True  # heading term aims at the next key node, not the goal
     density_scaled_alpha: bool = True  # alpha scaled by the local obstacle density
     predict_obstacles: bool = True  # moving obstacles extrapolated over the horizon
 
     def __post_init__(self):
+        if self.normalisation not in NORMALISATIONS:
+            raise ConfigError(f"must be one of {list(NORMALISATIONS)}, got "
+                              f"{self.normalisation!r}", field="normalisation")
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool):
+            if isinstance(v, bool) or f.name == "normalisation":
                 continue
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"must be a finite number, got {v!r}", field=f.name)
@@ -116,6 +184,9 @@ class DWAConfig:
                      "sensor_range"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"must be > 0, got {getattr(self, name)}", field=name)
+        for name in ("hard_margin", "obstacle_margin", "dwell_horizon", "recovery_turn_error"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"must be >= 0, got {getattr(self, name)}", field=name)
         if not 0.0 <= self.density_reference <= 1.0:
             raise ConfigError(f"must lie in [0, 1], got {self.density_reference}",
                               field="density_reference")
@@ -177,3 +248,10 @@ class DWAOutput(NamedTuple):
     n_admissible: jax.Array  # shape=(), int32: admissible candidates this step
     recovering: jax.Array  # shape=(), bool: no admissible candidate, recovery behaviour used
     predicted_clearance: jax.Array  # shape=(), float32, m: min clearance of the chosen rollout
+    # shape=(), int32: RECOVERY_MODES code (0 none, 1 turn, 2 back off, 3 wait). Optional so that
+    # other controllers returning a DWAOutput need not set it (None = not reported).
+    recovery_mode: jax.Array | None = None
+
+
+#: Recovery behaviours, in the order of ``DWAOutput.recovery_mode`` codes.
+RECOVERY_MODES = ("none", "turn", "back_off", "wait")

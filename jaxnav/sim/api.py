@@ -2,14 +2,24 @@
 
 Pipelines (``planner=``) pair a global planner with a local-planner configuration:
 
-- ``"improved"``: improved A* (``AStarConfig.improved(safety_distance=D)``, D = robot radius +
-  half a cell, so a key-node segment whose blocked cell centres are all farther than D keeps the
-  robot disc off their squares for most geometry; on the paper's 1 m cells with a 0.3 m robot
-  this is A*'s own default 0.8 x resolution) + improved DWA (``DWAConfig.improved()``: heads for
-  the next key node).
+- ``"improved"``: improved A* (``AStarConfig.improved()``) + improved DWA
+  (``DWAConfig.improved()``: heads for the next key node), with replanning: when a static
+  obstacle that was not on the map (``static``, any ``appear_at``) is perceived (present and
+  within the sensor range) and blocks the rest of the route (comes within its radius + the robot
+  radius + ``safety_distance`` of it), the episode is replanned from where the robot is, with that
+  obstacle (and every other static one perceived so far) marked on the map; ``replans`` counts
+  them.
 - ``"traditional"``: traditional A* (``AStarConfig.traditional()``) + traditional DWA
   (``DWAConfig.traditional()``: heads for the final goal; the key nodes are still computed and
-  reported).
+  reported); no replanning.
+
+**Planning in the robot's configuration space.** Both A* variants search a map whose cells are
+blocked where the robot disc would come within ``robot_radius + margin`` of a blocked square
+(:func:`planning_grid`), so the path is one the robot can follow; a path through cells beside a
+rack (0.125 m from it on a 0.25 m map) would put a 0.3 m robot into the rack. The margin is the
+first of ``(safety_distance, hard_margin, none)`` that leaves a path (:func:`plan_routes`); the
+start and goal cells and their surroundings that are no worse than the start (goal) itself are
+kept free, so a robot starting near a wall still gets a path out.
 
 Further pipelines (``"astar-apf"``, ``"rrt-dwa"``) are added with :func:`register_pipeline`; a
 pipeline may bring its own local controller (same signature as ``jaxnav.dwa.dwa_step``).
@@ -30,12 +40,28 @@ from jaxnav.errors import ConfigError
 from jaxnav.sim.episode import (
     REASONS,
     SimOptions,
+    _pad_chunk,
     batch_scenarios,
     batch_shapes,
     robot_config,
+    run_blocks,
     run_chunked,
     steps_for,
 )
+
+#: Control steps between two replanning checks (1 s at dt 0.1 s).
+REPLAN_BLOCK_STEPS = 10
+#: Key-node slots added to a batch that may replan (a detour has more nodes).
+REPLAN_EXTRA_NODES = 16
+
+
+def _has_static(scenarios) -> bool:
+    return any(o.kind == "static" for s in scenarios for o in s.obstacles)
+
+
+def jax_tree_take(out, n):
+    import jax
+    return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 from jaxnav.sim.scenario import Scenario, scenarios_from, static_clearance
 
 
@@ -60,12 +86,26 @@ class Pipeline:
             per-scenario DWA configurations, robot overrides applied).
         dwa_config: factory of the base local-planner configuration.
         controller: local controller with ``dwa_step``'s signature, or None for ``dwa_step``.
+        replan: ``replan(requests, params) -> list[key_nodes | None]`` or None (no replanning);
+            each request is a :class:`ReplanRequest`; None in the answer keeps the old route.
     """
 
     name: str
     plan: Callable[[Sequence[Scenario], DWAParams, Sequence[DWAConfig]], list[GlobalPlan]]
     dwa_config: Callable[[], DWAConfig]
     controller: Callable | None = None
+    replan: Callable | None = None
+
+
+@dataclass(frozen=True)
+class ReplanRequest:
+    """One replanning query: plan from ``start_xy`` to the scenario's goal with ``blocked``
+    discs marked on its map."""
+
+    scenario: Scenario
+    config: DWAConfig  # the episode's DWA configuration (robot radius)
+    start_xy: np.ndarray  # shape=(2,), m: where the robot is
+    blocked: tuple  # ((x m, y m, radius m), ...): obstacle discs to mark
 
 
 _PIPELINES: dict[str, Pipeline] = {}
@@ -98,24 +138,130 @@ def get_pipeline(name: str) -> Pipeline:
 
 
 # ------------------------------------------------------------------------------ A* pipelines
-def _astar_plans(scenarios, astar_configs) -> list[GlobalPlan]:
-    """A* for every scenario from its start cell to its goal cell; queries sharing a
-    configuration go through ``plan_many`` together (parallel over CPU cores)."""
+def planning_grid(grid, clearance_m: float | None, keep_free=()) :
+    """``grid`` with every cell blocked whose centre lies within ``clearance_m`` of a blocked
+    square (the robot's configuration space for a disc of that radius); None = ``grid`` itself.
+
+    ``keep_free``: world points (start, goal) whose surroundings stay free: cells within
+    ``clearance_m + res`` of the point whose centre is at least as clear as the point's own cell
+    (or clear enough anyway), so that a robot that starts closer to a wall than ``clearance_m``
+    can still leave it.
+    """
+    from jaxnav.grid import Grid
+    if clearance_m is None:
+        return grid
+    df = grid.distance_field
+    occ = grid.occupancy | (df < clearance_m)
+    if keep_free:
+        h, w = occ.shape
+        ys, xs = np.mgrid[0:h, 0:w]
+        centres_x = (xs + 0.5) * grid.resolution
+        centres_y = (ys + 0.5) * grid.resolution
+        for p in keep_free:
+            cx, cy = (int(c) for c in grid.world_to_cell(np.asarray(p, float)[:2]))
+            if not (0 <= cx < w and 0 <= cy < h) or grid.occupancy[cy, cx]:
+                continue
+            near = np.hypot(centres_x - p[0], centres_y - p[1]) <= clearance_m + grid.resolution
+            own = min(df[cy, cx], clearance_m)
+            occ = occ & ~(near & (df >= own - 1e-9) & ~grid.occupancy)
+            occ[cy, cx] = False
+    return Grid(occ, grid.resolution, meta=grid.meta)
+
+
+def with_discs(grid, discs):
+    """``grid`` with the cells whose squares overlap any disc ``(x, y, r)`` (m) blocked."""
+    if not discs:
+        return grid
+    occ = grid.occupancy.copy()
+    h, w = occ.shape
+    res = grid.resolution
+    ys, xs = np.mgrid[0:h, 0:w]
+    for (ox, oy, r) in discs:
+        dx = np.maximum(np.maximum(xs * res - ox, ox - (xs + 1) * res), 0.0)
+        dy = np.maximum(np.maximum(ys * res - oy, oy - (ys + 1) * res), 0.0)
+        occ |= dx * dx + dy * dy < r * r
+    return grid.with_occupancy(occ)
+
+
+def plan_margins(params: DWAParams, config: DWAConfig) -> tuple:
+    """Configuration-space margins beyond the robot radius to try, in order (None = the raw
+    map): the soft margin D, the hard margin, none."""
+    d = float(params.safety_distance)
+    hard = float(config.hard_margin)
+    return tuple(dict.fromkeys([max(d, hard), hard, 0.0])) + (None,)
+
+
+def plan_routes(grids, starts_xy, goals_xy, astar_config, robot_radii, margins_list):
+    """A* for every query in the robot's configuration space, falling back along the margins
+    (:func:`plan_margins`) until a path is found; queries go through ``plan_many`` together
+    (parallel over CPU cores), one round per margin.
+
+    Returns ``(results, margins)``: the ``PlanResult`` per query (the last tried when none was
+    found) and the margin (m, or None) that gave it.
+    """
     from jaxnav.astar import plan_many
-    cells = [(tuple(int(c) for c in s.grid.world_to_cell(s.start[:2])),
-              tuple(int(c) for c in s.grid.world_to_cell(s.goal))) for s in scenarios]
-    by_config: dict = {}
-    for i, cfg in enumerate(astar_configs):
-        by_config.setdefault(cfg, []).append(i)
-    results = [None] * len(scenarios)
-    for cfg, idx in by_config.items():
-        t0 = time.perf_counter()
-        got = plan_many([scenarios[i].grid for i in idx], [cells[i][0] for i in idx],
-                        [cells[i][1] for i in idx], cfg)
-        wall = (time.perf_counter() - t0) / len(idx)
-        for i, res in zip(idx, got):
-            results[i] = (res, wall)
-    return [_global_plan(s.grid, res, wall) for s, (res, wall) in zip(scenarios, results)]
+    n = len(grids)
+    results = [None] * n
+    used = [None] * n
+    todo = list(range(n))
+    level = 0
+    cache: dict = {}
+    while todo:
+        ask, cells_s, cells_g, pgrids = [], [], [], []
+        for i in todo:
+            margins = margins_list[i]
+            if level >= len(margins):
+                continue
+            m = margins[level]
+            clear = None if m is None else float(robot_radii[i]) + m
+            key = (id(grids[i]), clear, tuple(np.round(starts_xy[i][:2], 6)),
+                   tuple(np.round(goals_xy[i][:2], 6)))
+            if key not in cache:
+                cache[key] = planning_grid(grids[i], clear, (starts_xy[i], goals_xy[i]))
+            g = cache[key]
+            sc = tuple(int(c) for c in g.world_to_cell(np.asarray(starts_xy[i][:2], float)))
+            gc = tuple(int(c) for c in g.world_to_cell(np.asarray(goals_xy[i][:2], float)))
+            if not (g.is_free(sc) and g.is_free(gc)):
+                continue
+            ask.append(i)
+            cells_s.append(sc)
+            cells_g.append(gc)
+            pgrids.append(g)
+        if ask:
+            got = plan_many(pgrids, cells_s, cells_g, astar_config)
+            for i, res in zip(ask, got):
+                results[i] = res
+                used[i] = margins_list[i][level]
+        todo = [i for i in todo if (results[i] is None or not results[i].found)
+                and level + 1 < len(margins_list[i])]
+        level += 1
+    return results, used
+
+
+class _NotFound:
+    found = False
+    cells = key_nodes = np.zeros((0, 2))
+    length = raw_length = float("inf")
+    turns = expanded = 0
+    turn_angle_deg = 0.0
+    min_clearance = float("nan")
+    plan_time_s = 0.0
+
+
+def _astar_plans(scenarios, astar_config, params, configs) -> list[GlobalPlan]:
+    """A* for every scenario from its start to its goal in the robot's configuration space."""
+    t0 = time.perf_counter()
+    results, used = plan_routes([s.grid for s in scenarios], [s.start for s in scenarios],
+                                [s.goal for s in scenarios], astar_config,
+                                [c.robot_radius for c in configs],
+                                [plan_margins(params, c) for c in configs])
+    wall = (time.perf_counter() - t0) / max(1, len(scenarios))
+    out = []
+    for s, res, m in zip(scenarios, results, used):
+        plan = _global_plan(s.grid, res if res is not None else _NotFound(), wall)
+        plan.metrics["plan_margin"] = m
+        out.append(plan)
+    return out
 
 
 def _global_plan(grid, res, wall) -> GlobalPlan:
@@ -131,29 +277,141 @@ def _global_plan(grid, res, wall) -> GlobalPlan:
             metrics[f"plan_{name}"] = None
         else:
             metrics[f"plan_{name}"] = int(v) if name in ("turns", "expanded") else float(v)
+    if found:
+        # Clearance on the real map (the search ran on the configuration-space one).
+        from jaxnav.geometry import polyline_clearance_kernel
+        metrics["plan_min_clearance"] = float(polyline_clearance_kernel(
+            grid.occupancy, float(grid.resolution), np.ascontiguousarray(key_nodes, np.float64)))
     t = getattr(res, "plan_time_s", None)
     return GlobalPlan(found, path, key_nodes, float(t if t is not None else wall), metrics)
 
 
 def improved_safety_distance(grid, robot_radius: float) -> float:
-    """D (m) for improved A* smoothing: robot radius + half a cell (> res/2 as eq. 9 needs)."""
+    """D (m) for improved A* smoothing on the raw map: robot radius + half a cell (> res/2 as
+    eq. 9 needs). (The pipelines plan in configuration space and use A*'s default there.)"""
     return float(robot_radius) + 0.5 * grid.resolution
 
 
 def _plan_improved(scenarios, params, configs):
     from jaxnav.astar import AStarConfig
-    cfgs = [AStarConfig.improved(safety_distance=improved_safety_distance(s.grid, c.robot_radius))
-            for s, c in zip(scenarios, configs)]
-    return _astar_plans(scenarios, cfgs)
+    return _astar_plans(scenarios, AStarConfig.improved(), params, configs)
 
 
 def _plan_traditional(scenarios, params, configs):
     from jaxnav.astar import AStarConfig
-    return _astar_plans(scenarios, [AStarConfig.traditional()] * len(scenarios))
+    return _astar_plans(scenarios, AStarConfig.traditional(), params, configs)
 
 
-register_pipeline(Pipeline("improved", _plan_improved, DWAConfig.improved))
+def _replan_improved(requests, params):
+    """Improved A* from each request's robot position with its discs marked."""
+    from jaxnav.astar import AStarConfig
+    grids = [with_discs(r.scenario.grid, r.blocked) for r in requests]
+    results, _ = plan_routes(grids, [r.start_xy for r in requests],
+                             [r.scenario.goal for r in requests], AStarConfig.improved(),
+                             [r.config.robot_radius for r in requests],
+                             [plan_margins(params, r.config) for r in requests])
+    return [np.asarray(res.key_nodes, np.float64) if res is not None and res.found else None
+            for res in results]
+
+
+register_pipeline(Pipeline("improved", _plan_improved, DWAConfig.improved,
+                           replan=_replan_improved))
 register_pipeline(Pipeline("traditional", _plan_traditional, DWAConfig.traditional))
+
+
+# ------------------------------------------------------------------------------ replanning
+class _Replanner:
+    """The ``between_blocks`` hook of :func:`jaxnav.sim.episode.run_blocks` for one chunk."""
+
+    def __init__(self, pipe, params, config, scenarios, batch, real=None):
+        from jaxnav.sim.obstacles import STATIC
+        self.pipe, self.params, self.config = pipe, params, config
+        self.scenarios = scenarios
+        self.batch = batch
+        tr = batch.tracks
+        self.static = np.asarray(tr.valid) & (np.asarray(tr.kind) == STATIC)  # shape=(E, K)
+        if real is not None:
+            self.static[real:] = False  # padding episodes never replan
+        self.handled = np.zeros_like(self.static)
+        self.failures = np.zeros(len(scenarios), np.int64)
+
+    def __call__(self, carry, t):
+        from jaxnav.sim.episode import _route_suffix, route_nodes
+        tr = self.batch.tracks
+        p0 = np.asarray(tr.p0, np.float64)
+        radius = np.asarray(tr.radius, np.float64)
+        appear = np.asarray(tr.appear_at, np.float64)
+        xy = np.asarray(carry.robot.pose[:, :2], np.float64)
+        rr = float(self.config.robot_radius)
+        margin = float(self.params.safety_distance)
+        sensor = float(self.config.sensor_range)
+        requests, which = [], []
+        for e in range(len(self.scenarios)):
+            if carry.done[e]:
+                continue
+            gap = np.hypot(*(p0[e] - xy[e]).T) - radius[e]
+            seen = self.static[e] & ~self.handled[e] & (appear[e] <= t + 1e-6) & (gap <= sensor)
+            if not seen.any():
+                continue
+            self.handled[e] |= seen
+            i, n = int(carry.key_index[e]), int(carry.n_key_nodes[e])
+            route = np.concatenate([xy[e][None], np.asarray(carry.key_nodes[e][i:n],
+                                                           np.float64)])
+            blocks = [k for k in np.nonzero(seen)[0]
+                      if _polyline_distance(route, p0[e, k]) < radius[e, k] + rr + margin]
+            if not blocks:
+                continue
+            known = self.static[e] & self.handled[e]
+            discs = tuple((float(p0[e, k, 0]), float(p0[e, k, 1]), float(radius[e, k]))
+                          for k in np.nonzero(known)[0])
+            requests.append(ReplanRequest(self.scenarios[e], self.config, xy[e].copy(), discs))
+            which.append(e)
+        if not requests:
+            return None
+        answers = self.pipe.replan(requests, self.params)
+        m = carry.key_nodes.shape[1]
+        key_nodes = np.array(carry.key_nodes)
+        n_nodes = np.array(carry.n_key_nodes)
+        origin = np.array(carry.route_origin)
+        key_index = np.array(carry.key_index)
+        replans = np.array(carry.replans)
+        best = np.array(carry.best_remaining)
+        last_t = np.array(carry.last_progress_t)
+        for e, kn in zip(which, answers):
+            if kn is None:
+                self.failures[e] += 1
+                continue
+            s = self.scenarios[e]
+            route = route_nodes(kn, s.grid, xy[e], s.goal)
+            if len(route) > m:  # keep the first m - 1 nodes and the goal (documented)
+                route = np.concatenate([route[:m - 1], route[-1:]])
+            nodes = np.repeat(route[-1:], m, axis=0)
+            nodes[:len(route)] = route
+            key_nodes[e] = nodes
+            n_nodes[e] = len(route)
+            origin[e] = xy[e]
+            key_index[e] = 0
+            replans[e] += 1
+            suffix = np.asarray(_route_suffix(nodes.astype(np.float32), np.int32(len(route))))
+            best[e] = np.hypot(*(xy[e] - route[0])) + suffix[0]
+            last_t[e] = t
+        f32 = np.float32
+        return carry._replace(key_nodes=key_nodes.astype(f32), n_key_nodes=n_nodes.astype(
+            np.int32), route_origin=origin.astype(f32), key_index=key_index.astype(np.int32),
+            replans=replans.astype(np.int32), best_remaining=best.astype(f32),
+            last_progress_t=last_t.astype(f32))
+
+
+def _polyline_distance(route, point) -> float:
+    """Distance (m) from ``point`` (2,) to the polyline ``route`` (N, 2)."""
+    a, b = route[:-1], route[1:]
+    if len(a) == 0:
+        return float(np.hypot(*(point - route[0])))
+    ab = b - a
+    L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
+    u = np.clip(np.sum((point - a) * ab, axis=1) / L2, 0.0, 1.0)
+    q = a + u[:, None] * ab
+    return float(np.min(np.hypot(*(point - q).T)))
 
 
 # ------------------------------------------------------------------------------ simulate
@@ -176,7 +434,7 @@ def _label(s: Scenario, i: int) -> str:
 def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str | os.PathLike,
              planner: str = "improved", params=None, *, config: DWAConfig | None = None,
              keep_trajectory: bool = True, chunk_size: int = 256,
-             options: SimOptions | None = None) -> list[dict]:
+             options: SimOptions | None = None, replan: bool = True) -> list[dict]:
     """Plan and simulate scenarios; one result dict per scenario, in order.
 
     Args:
@@ -188,13 +446,18 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
         keep_trajectory: include ``trajectory`` rows (otherwise ``trajectory`` is None).
         chunk_size: episodes per compiled call (bounds memory; 10 000 episodes run as chunks).
         options: :class:`SimOptions` (default: early exit on).
+        replan: let pipelines that can (``"improved"``) replan around static obstacles that were
+            not on the map (module docstring); False runs the paper's integration as printed.
 
     Returns:
         dicts with DESIGN §4's episode-result keys: ``scenario, planner, success, collision,
         reason, travel_time, path_length, min_clearance, steps, robot_radius, goal_tolerance,
         compute_time_s, global_path, key_nodes, trajectory``; and extras: ``stuck``,
         ``truncated``, ``recovering_steps``, ``max_stall_s``, ``cumulative_abs_domega`` (rad/s),
-        ``cumulative_abs_dheading`` (rad), ``turn_angle_deg``, ``min_static_clearance``,
+        ``cumulative_abs_dheading`` (rad), ``turn_angle_deg``, ``replans``,
+        ``replan_failures``, ``recovery_turn_steps``, ``recovery_back_off_steps``,
+        ``recovery_wait_steps``, ``plan_margin`` (m beyond the robot radius the global path
+        keeps, None = planned on the raw map), ``min_static_clearance``,
         ``min_obstacle_clearance`` (None without obstacles), ``final_goal_distance``,
         ``plan_time_s``, ``sim_time_s``, ``plan_*`` metrics and ``params``.
         ``compute_time_s`` is the scenario's planning wall time plus its share (1/E of its
@@ -230,26 +493,44 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
         else:
             results[i] = _no_path_result(s, i, planner, p, configs[i], pl, keep_trajectory)
 
+    replanning = pipe.replan is not None and replan
+    # Replanning looks between blocks: short ones, so that it reacts within a second or so.
+    block_opts = dataclasses.replace(opts, block_steps=min(opts.block_steps,
+                                                           REPLAN_BLOCK_STEPS))
     for cfg, idx in groups.items():
         group = [scenarios[i] for i in idx]
         kns = [plans[i].key_nodes for i in idx]
         shapes = batch_shapes(group, kns, multiple=8)
         max_steps = steps_for(group, cfg.dt, multiple=opts.block_steps)
+        if replanning:
+            # Room for longer routes after a replan.
+            shapes = {**shapes, "key_nodes": shapes["key_nodes"] + REPLAN_EXTRA_NODES}
         t0 = time.perf_counter()
         outs = []
         size = max(1, min(chunk_size, len(idx)))
         for lo in range(0, len(idx), size):
-            batch = batch_scenarios(group[lo:lo + size], kns[lo:lo + size], cfg, shapes=shapes)
-            outs.append(run_chunked(p, cfg, batch, max_steps, chunk_size=size, options=opts,
-                                    keep_trajectory=keep_trajectory, pad_chunks=True))
+            chunk = group[lo:lo + size]
+            batch = batch_scenarios(chunk, kns[lo:lo + size], cfg, shapes=shapes)
+            if replanning and _has_static(chunk):
+                padded = _pad_chunk(batch, size)
+                hook = _Replanner(pipe, p, cfg, chunk + [chunk[-1]] * (size - len(chunk)),
+                                  padded, real=len(chunk))
+                out = run_blocks(p, cfg, padded, max_steps, options=block_opts,
+                                 keep_trajectory=keep_trajectory, between_blocks=hook)
+                outs.append((jax_tree_take(out, len(chunk)), hook.failures[:len(chunk)]))
+            else:
+                outs.append((run_chunked(p, cfg, batch, max_steps, chunk_size=size, options=opts,
+                                         keep_trajectory=keep_trajectory, pad_chunks=True),
+                             np.zeros(len(chunk), np.int64)))
         sim_wall = time.perf_counter() - t0
         share = sim_wall / len(idx)
         j = 0
-        for out in outs:
+        for out, failures in outs:
             for e in range(int(out.steps.shape[0])):
                 i = idx[j]
                 results[i] = _result(scenarios[i], i, planner, p, cfg, plans[i], out, e,
                                      keep_trajectory, share)
+                results[i]["replan_failures"] = int(failures[e])
                 j += 1
     return results
 
@@ -287,6 +568,8 @@ def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
         "steps": 0, "compute_time_s": pl.plan_time_s,
         "trajectory": [[0.0, *map(float, s.start), 0.0, 0.0]] if keep_trajectory else None,
         "stuck": False, "truncated": False, "recovering_steps": 0, "max_stall_s": 0.0,
+        "replans": 0, "replan_failures": 0, "recovery_turn_steps": 0,
+        "recovery_back_off_steps": 0, "recovery_wait_steps": 0,
         "cumulative_abs_domega": 0.0, "cumulative_abs_dheading": 0.0, "turn_angle_deg": 0.0,
         "min_static_clearance": static, "min_obstacle_clearance": obst,
         "final_goal_distance": float(np.hypot(s.start[0] - s.goal[0], s.start[1] - s.goal[1])),
@@ -311,6 +594,10 @@ def _result(s, i, planner, p, cfg, pl, out, e, keep_trajectory, share):
                        if keep_trajectory else None),
         "stuck": bool(out.stuck[e]), "truncated": bool(out.truncated[e]),
         "recovering_steps": int(out.recovering_steps[e]), "max_stall_s": f("max_stall_s"),
+        "replans": int(out.replans[e]),
+        "recovery_turn_steps": int(out.recovery_turn_steps[e]),
+        "recovery_back_off_steps": int(out.recovery_back_off_steps[e]),
+        "recovery_wait_steps": int(out.recovery_wait_steps[e]),
         "cumulative_abs_domega": f("cumulative_abs_domega"),
         "cumulative_abs_dheading": f("cumulative_abs_dheading"),
         "turn_angle_deg": float(np.degrees(f("cumulative_abs_dheading"))),

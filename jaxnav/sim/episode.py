@@ -2,12 +2,25 @@
 
 One control step (period ``config.dt``), in order:
 
-1. **key node**: advance the key-node index while the robot is within ``params.key_node_switch``
-   of the current key node, or past it (its projection on the segment leading to the node lies
-   beyond the node); never beyond the last node, the goal. Up to
-   ``SimOptions.key_node_advances`` nodes per step.
+1. **key node**: advance the key-node index while (a) the robot is within
+   ``params.key_node_switch`` of the current key node, or (b) past it (beyond the node along the
+   route segment that leads to it), or (c) with ``SimOptions.line_of_sight``, the *next* node is
+   in line of sight: the straight segment from the robot to it keeps ``robot_radius +
+   params.safety_distance`` from the static map (a lower bound from the DWA's distance field,
+   :func:`jaxnav.dwa.scoring.segment_clearance`), so heading straight for it is safe. Never beyond
+   the last node, the goal; the index only grows, so the robot never turns back to a node it has
+   passed. Up to ``SimOptions.key_node_advances`` nodes per step. The route (key nodes, their
+   count and the point it starts from) lives in the carry, so that replanning between blocks
+   (:func:`run_blocks`) can rewrite it.
 2. **sense**: the obstacles present and within ``config.sensor_range`` (:func:`sense`).
-3. **decide**: ``dwa_step(params, config, state, key_node, goal, world, obstacles)``.
+3. **decide**: ``dwa_step(params, config, state, target, goal, world, obstacles,
+   speed_limit=...)``, ``target`` the carrot ``params.lookahead + |v| * horizon`` m along the
+   route towards the current key node (:func:`route_target`; the key node itself with
+   ``lookahead = 0``): beyond where the rollouts end, since the heading term measures the
+   bearing from a rollout's end and a carrot inside the rollouts' reach would read as behind; the improved DWA (``config.heading_to_key_node``) gets the approach speed
+   to the current key node where the route turns there
+   (:func:`jaxnav.dwa.scoring.approach_speed`); controllers without a ``speed_limit`` argument
+   are called with the seven positional ones.
 4. **move**: ``jaxnav.dwa.integrate`` (the exact unicycle arc) under the chosen ``(v, omega)``;
    the chosen control becomes the robot's velocity (the DWA picks it inside the dynamic window).
 5. **check**, at the new time ``t + dt``: the exact clearance of the robot disc to the blocked
@@ -28,6 +41,9 @@ The reason stays ``timeout``; ``stuck`` is reported beside it, never as a collis
 instant and the velocity the robot has then, i.e. the control applied over ``[t - dt, t]`` (row 0
 has velocity 0). So ``pose[k+1] = integrate(pose[k], v[k+1], omega[k+1], dt)``.
 
+**Recovery** steps are counted per behaviour (``DWAOutput.recovery_mode``: turn, back off,
+wait) beside the total ``recovering_steps``.
+
 Shapes are fixed by the batch (``EpisodeBatch``), the static ``DWAConfig`` and ``max_steps``, so
 each compiles once. The library never jits; :data:`simulate_batch_jit` and friends are the
 jitted outermost boundaries; :func:`run_chunked` feeds them fixed-size chunks.
@@ -36,6 +52,7 @@ jitted outermost boundaries; :func:`run_chunked` feeds them fixed-size chunks.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -76,13 +93,15 @@ class SimOptions:
     # differentiable: keep False for gradients through run_episode)
     block_steps: int = 50  # control steps per block when early_exit
     controller: Callable | None = None  # same signature as jaxnav.dwa.dwa_step; None = dwa_step
+    line_of_sight: bool = True  # key-node rule (c): advance when the next node is in sight
+    los_samples: int = 48  # points on the robot -> next-node segment for that test
 
     def __post_init__(self):
         for name in ("stuck_window_s", "stuck_progress_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ConfigError(f"must be a finite number >= 0, got {v!r}", field=name)
-        for name in ("key_node_advances", "block_steps"):
+        for name in ("key_node_advances", "block_steps", "los_samples"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ConfigError(f"must be a positive integer, got {v!r}", field=name)
@@ -140,6 +159,11 @@ class SimCarry(NamedTuple):
     best_remaining: jax.Array  # shape=(), m: smallest remaining route length so far
     last_progress_t: jax.Array  # shape=(), s: when best_remaining last dropped by the threshold
     max_stall: jax.Array  # shape=(), s: longest stretch without progress
+    key_nodes: jax.Array  # shape=(M, 2), float32, m: the route followed (replanning rewrites it)
+    n_key_nodes: jax.Array  # shape=(), int32: real nodes of key_nodes (>= 1; the last = goal)
+    route_origin: jax.Array  # shape=(2,), float32, m: where the route starts (start or replan)
+    replans: jax.Array  # shape=(), int32: routes replaced by replanning
+    recovery_modes: jax.Array  # shape=(4,), int32: steps per RECOVERY_MODES code ([0] unused)
 
 
 class EpisodeOutput(NamedTuple):
@@ -161,6 +185,10 @@ class EpisodeOutput(NamedTuple):
     recovering_steps: jax.Array  # shape=(), int32
     final_goal_distance: jax.Array  # shape=(), m
     truncated: jax.Array  # shape=(), bool: max_steps ran out before the time limit
+    replans: jax.Array  # shape=(), int32: global replans (run_blocks with a replan hook)
+    recovery_turn_steps: jax.Array  # shape=(), int32: recovery steps turning toward the target
+    recovery_back_off_steps: jax.Array  # shape=(), int32: recovery steps backing off
+    recovery_wait_steps: jax.Array  # shape=(), int32: recovery steps waiting / evading
     trajectory: jax.Array | None  # shape=(max_steps+1, 6), float32: t, x, y, theta, v, omega
     trajectory_valid: jax.Array | None  # shape=(max_steps+1,), bool: rows 0..steps
 
@@ -172,18 +200,31 @@ def robot_config(config: DWAConfig, robot: dict) -> DWAConfig:
     return dataclasses.replace(config, **changes) if changes else config
 
 
-def auto_subdivide(resolution: float, target: float = 0.25) -> int:
+def auto_subdivide(resolution: float, target: float = 0.05, shape=None,
+                   max_cells: int = 600) -> int:
     """Subdivision of the DWA's distance field: sub-cells of at most ``target`` m, an odd count
-    (1, 3, 5...) so that every map cell's centre is a sub-cell centre.
+    (1, 3, 5...) so that every map cell's centre is a sub-cell centre, and (given the map's
+    ``shape``) no more than ``max_cells`` sub-cells along a side (memory: a batch holds one field
+    per episode).
 
-    Why odd: the DWA's static clearance is a lower bound, exact at (sub-)cell centres and up to
-    ``sub_res / sqrt(2)`` low elsewhere. A robot following a route through cell centres of a
-    coarse map (the paper's 1 m cells, a 0.3 m robot: 0.2 m of true clearance in a one-cell
-    passage) must not see contact there; with an even split the centre is a sub-cell corner and
-    the bound loses ``sub_res / sqrt(2)``.
+    Why fine: the DWA's static clearance is a lower bound that errs low by up to ``sqrt(2)``
+    sub-cells and jumps where a rollout crosses a sub-cell boundary. Those jumps are noise in the
+    clearance term and in admissibility: with 0.25 m cells a rollout that moves 1 cm can look
+    13 cm closer to a wall than standing still, enough for the DWA to prefer standing. At 5 cm the
+    error is a few cm (mean 2 cm on the warehouse maps, against 10 cm at 0.25 m).
+
+    Why odd: a robot following a route through cell centres of a coarse map (the paper's 1 m
+    cells, a 0.3 m robot: 0.2 m of true clearance in a one-cell passage) must not see contact
+    there; with an even split the centre is a sub-cell corner and the bound loses ``sub_res /
+    sqrt(2)``.
     """
     k = max(1, math.ceil(resolution / target - 1e-9))
-    return k + 1 if k % 2 == 0 else k
+    k = k + 1 if k % 2 == 0 else k
+    if shape is not None:
+        cap = max(1, max_cells // max(int(shape[0]), int(shape[1]), 1))
+        if k > cap:
+            k = cap if cap % 2 == 1 else cap - 1
+    return max(k, 1)
 
 
 def route_nodes(key_nodes, grid, start, goal) -> np.ndarray:
@@ -211,7 +252,8 @@ def batch_shapes(scenarios: Sequence[Scenario], key_nodes_list, *, subdivide=Non
         return int(-(-n // multiple) * multiple)
     hs = [s.grid.height for s in scenarios]
     ws = [s.grid.width for s in scenarios]
-    subs = [subdivide or auto_subdivide(s.grid.resolution) for s in scenarios]
+    subs = [subdivide or auto_subdivide(s.grid.resolution, shape=s.grid.shape)
+            for s in scenarios]
     ms = [len(route_nodes(k, s.grid, s.start, s.goal)) for s, k in zip(scenarios, key_nodes_list)]
     return {"map": (up(max(hs)), up(max(ws))),
             "world": (up(max(h * k for h, k in zip(hs, subs))),
@@ -254,7 +296,7 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
             g = s.grid
             if g.height > h or g.width > w:
                 raise ConfigError(f"map {g.shape} exceeds the batch shape {(h, w)}", field="shapes")
-            sub = subdivide or auto_subdivide(g.resolution)
+            sub = subdivide or auto_subdivide(g.resolution, shape=g.shape)
             world = static_world_from_grid(g, world_shape, subdivide=sub)
             occ = np.ones((h, w), bool)
             occ[:g.height, :g.width] = g.occupancy
@@ -305,14 +347,159 @@ def _route_suffix(nodes, n):
     return jnp.concatenate([jnp.cumsum(seg[::-1])[::-1], jnp.zeros((1,), seg.dtype)])
 
 
-def _advance(key_index, xy, nodes, n, start_xy, switch):
-    """One key-node advance: within ``switch`` of the node, or past it; never beyond n - 1."""
+def _advance(key_index, xy, nodes, n, start_xy, switch, world=None, need=None, samples=48):
+    """One key-node advance: within ``switch`` of the node, or past it, or (``world`` given) the
+    next node in line of sight with ``need`` m of clearance; never beyond ``n - 1``.
+
+    ``start_xy`` (2,) is where the route starts (the segment leading to node 0 starts there)."""
     node = nodes[key_index]
     prev = jnp.where(key_index > 0, nodes[jnp.maximum(key_index - 1, 0)], start_xy)
     close = jnp.sum((xy - node) ** 2) < switch * switch
     past = jnp.dot(xy - node, node - prev) > 0.0
-    go = (key_index < n - 1) & (close | past)
+    go = close | past
+    if world is not None:
+        from jaxnav.dwa.scoring import segment_clearance
+        nxt = nodes[jnp.minimum(key_index + 1, nodes.shape[0] - 1)]
+        go = go | (segment_clearance(xy, nxt, world, samples) >= need)
+    go = (key_index < n - 1) & go
     return jnp.where(go, key_index + 1, key_index)
+
+
+def route_target(xy, nodes, n, index, origin, lookahead) -> jax.Array:
+    """The heading target handed to the DWA (shape=(2,), m): the point ``lookahead`` m along
+    the route beyond the robot's projection onto the leg that leads to key node ``index`` (a
+    pure-pursuit carrot on the way to the next key node), never beyond the last node; with
+    ``lookahead <= 0`` the key node itself (the paper).
+
+    Heading for the node alone leaves a robot that was pushed aside (by a corner taken wide, by an
+    obstacle it avoided) on a parallel line; the carrot pulls it back onto the planned path, which
+    is also where the generator's obstacles leave room to pass.
+    """
+    m = nodes.shape[0]
+    j = jnp.arange(m)
+    prev = jnp.where(index > 0, nodes[jnp.maximum(index - 1, 0)], origin)
+    node = nodes[index]
+    leg = node - prev
+    l2 = jnp.sum(leg * leg)
+    u = jnp.clip(jnp.dot(xy - prev, leg) / jnp.maximum(l2, 1e-12), 0.0, 1.0)
+    q = prev + u * leg
+    # Arc length from q along the route to each node j >= index.
+    seg = _norm(jnp.concatenate([jnp.zeros((1, 2), nodes.dtype), nodes[1:] - nodes[:-1]]))
+    seg = jnp.where((j > index) & (j < n), seg, 0.0)
+    to_node = jnp.where(j >= index, jnp.sqrt(l2) * (1.0 - u) + jnp.cumsum(seg), jnp.inf)
+    to_node = jnp.where(j < n, to_node, jnp.inf)
+    L = jnp.maximum(lookahead, 0.0)
+    # The first node at or beyond the carrot: the carrot lies on the leg that ends there.
+    beyond = (j >= index) & (j < n) & (to_node >= L)
+    k = jnp.where(jnp.any(beyond), jnp.argmax(beyond), n - 1)
+    start = jnp.where(k == index, q, nodes[jnp.maximum(k - 1, 0)])
+    start_s = jnp.where(k == index, 0.0, to_node[jnp.maximum(k - 1, 0)])
+    end = nodes[k]
+    span = to_node[k] - start_s
+    f = jnp.clip((L - start_s) / jnp.maximum(span, 1e-9), 0.0, 1.0)
+    carrot = jnp.where(jnp.isfinite(to_node[k]), start + f * (end - start), nodes[n - 1])
+    return jnp.where(lookahead > 0, carrot, node).astype(jnp.float32)
+
+
+def approach_speed(pose, nodes, n, index, params: DWAParams, config: DWAConfig,
+                   origin=None, obstacles=None, velocity=None) -> jax.Array:
+    """The improved DWA's reference speed (m/s, shape ()): how fast the robot at ``pose`` (3,)
+    may go on the route ``nodes`` (M, 2; ``n`` real, following node ``index``) and still turn
+    where the route turns. The least of:
+
+    - **corners**: the route turns at every node ``j >= index`` before the goal by ``phi_j`` (the
+      turns of all nodes within 1.5 m after it summed, so that a corner smoothed into several
+      nodes counts once); the robot should reach it no faster than ``v_c = omega_max *
+      corner_radius * sin(45 deg) / sin(phi_j / 2)`` (for a right angle, the speed at which the
+      turn-rate limit draws an arc of ``corner_radius``), and at route distance ``s_j`` it may go
+      as fast as it can brake to that at half the deceleration limit by the time it is within
+      ``key_node_switch``: ``sqrt(v_c^2 + a_max * max(s_j - key_node_switch, 0))``;
+    - **goal**: the same with a right-angle ``v_c`` at the last node (arrive slowly enough to stop
+      on it rather than orbit it);
+    - **heading**: turning onto the leg that leads to the current node (from the previous node,
+      or the route's origin) from a heading ``e_leg`` off it, at the turn-rate limit, swings the
+      robot out by about ``v / omega_max * (1 - cos e_leg)``: keep that within
+      ``corner_radius``, ``omega_max * corner_radius / (1 - cos e_leg)``; with the node itself
+      behind the robot (bearing error ``>= 90 deg``) 0, i.e. turn in place first;
+    - **caution** (with ``obstacles``, the sensed :class:`jaxnav.dwa.Obstacles`, and the robot's
+      ``velocity`` (2,)): a moving obstacle is a threat when, both going on as they are (the
+      robot along its heading at its speed, at least ``caution_speed``), they would come within
+      0.5 m beyond their radii in the next 6 s; the robot then slows to ``caution_speed`` by the
+      time the gap between them is ``caution_gap`` (braking at half the limit, as at corners):
+      ``sqrt(caution_speed^2 + a_max * max(gap - caution_gap, 0))``. A slow robot turns tighter
+      and stops shorter: it can still step aside when a weaving obstacle swings across.
+
+    Finite everywhere; at most ``v_max``.
+    """
+    from jaxnav.dwa.dynamics import wrap_angle
+
+    def angle(d):  # heading of vectors (..., 2); 0 for a zero vector
+        return jnp.arctan2(d[..., 1], d[..., 0] + jnp.where(_norm(d) > 0, 0.0, 1.0))
+
+    xy = pose[:2]
+    m = nodes.shape[0]
+    j = jnp.arange(m)
+    origin = xy if origin is None else origin
+    route_in = nodes - jnp.concatenate([origin[None], nodes[:-1]])  # (M, 2): leg into node j
+    # As driven: the robot's own leg to the current node replaces the route's.
+    leg_in = jnp.where((j == index)[:, None], nodes - xy[None], route_in)
+    leg_out = jnp.concatenate([nodes[1:] - nodes[:-1], jnp.zeros((1, 2), nodes.dtype)])
+    ahead = (j >= index) & (j < n - 1)  # corners still to come (not the goal)
+    real = ahead & (_norm(leg_out) > 0) & (_norm(leg_in) > 0)
+    turn = jnp.where(real, wrap_angle(angle(leg_out) - angle(leg_in)), 0.0)  # signed, rad
+    s = jnp.cumsum(jnp.where(j >= index, _norm(leg_in), 0.0))  # (M,), m: route distance to j
+    near = (s[None, :] >= s[:, None]) & (s[None, :] < s[:, None] + 1.5)  # (j, k): k just after j
+    phi = jnp.minimum(jnp.abs(jnp.sum(jnp.where(near, turn[None, :], 0.0), axis=1)), jnp.pi)
+    phi = jnp.where(j == n - 1, 0.5 * jnp.pi, phi)  # the goal: arrive as at a right angle
+    sin_half = jnp.sqrt(jnp.maximum(0.5 * (1.0 - jnp.cos(phi)), 1e-6))  # sin(phi / 2)
+    v_c = config.omega_max * params.corner_radius * (math.sqrt(0.5) / sin_half)
+    brake = config.a_max * jnp.maximum(s - params.key_node_switch, 0.0)  # v^2 at a_max / 2
+    v_route = jnp.min(jnp.where((j >= index) & (j < n), jnp.sqrt(v_c * v_c + brake), jnp.inf))
+    # Heading: turning onto the route leg that leads to the current node at the turn-rate limit
+    # swings the robot out by about v / omega_max * (1 - cos e_leg): keep that within
+    # corner_radius. With the node behind the robot, turn in place first.
+    e_leg = wrap_angle(angle(route_in[index]) - pose[2])
+    v_align = config.omega_max * params.corner_radius / jnp.maximum(1.0 - jnp.cos(e_leg), 1e-6)
+    e_node = wrap_angle(angle(nodes[index] - xy) - pose[2])
+    v_head = jnp.where(jnp.abs(e_node) < 0.5 * jnp.pi, v_align, 0.0)
+    v = jnp.minimum(v_route, v_head)
+    if obstacles is not None:
+        v = jnp.minimum(v, caution_speed(pose, velocity, obstacles, params, config))
+    return jnp.minimum(v, config.v_max).astype(jnp.float32)
+
+
+def caution_speed(pose, velocity, obstacles, params: DWAParams, config: DWAConfig,
+                  lookahead_s: float = 6.0, corridor_m: float = 0.5) -> jax.Array:
+    """The caution limit of :func:`approach_speed` (m/s, shape ())."""
+    xy = pose[:2]
+    speed = jnp.maximum(jnp.abs(velocity[0]), params.caution_speed)
+    u_r = speed * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
+    rel_p = obstacles.position - xy[None, :]  # shape=(K, 2)
+    rel_v = obstacles.velocity - u_r[None, :]
+    vv = jnp.sum(rel_v * rel_v, axis=-1)
+    t_star = jnp.clip(-jnp.sum(rel_p * rel_v, axis=-1) / jnp.maximum(vv, 1e-9), 0.0, lookahead_s)
+    miss = _norm(rel_p + t_star[:, None] * rel_v)  # shape=(K,), m: closest approach
+    reach = obstacles.radius + config.robot_radius
+    moving = jnp.sum(obstacles.velocity ** 2, axis=-1) > 1e-6
+    import os
+    if os.environ.get("JAXNAV_ANYTHREAT"):
+        threat = obstacles.mask & moving
+    else:
+        threat = obstacles.mask & moving & (miss < reach + corridor_m)
+    gap = _norm(rel_p) - reach
+    v = jnp.sqrt(params.caution_speed ** 2
+                 + config.a_max * jnp.maximum(gap - params.caution_gap, 0.0))
+    return jnp.min(jnp.where(threat, v, jnp.inf), initial=jnp.inf)
+
+
+@functools.lru_cache(maxsize=64)
+def _takes_speed_limit(controller) -> bool:
+    """Whether a controller accepts ``speed_limit=`` (``dwa_step`` does)."""
+    import inspect
+    try:
+        return "speed_limit" in inspect.signature(controller).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def _clearances(xy, t, episode: EpisodeBatch):
@@ -338,14 +525,18 @@ def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> S
     at_goal = _norm(xy - episode.goal) <= _goal_tolerance(params, episode)
     reason = jnp.where(jnp.minimum(static, obst) < 0, COLLISION,
                        jnp.where(at_goal, GOAL, RUNNING)).astype(jnp.int32)
-    suffix = _route_suffix(episode.key_nodes, episode.n_key_nodes)
-    remaining = _norm(xy - episode.key_nodes[0]) + suffix[0]
+    nodes = jnp.asarray(episode.key_nodes, jnp.float32)
+    n = jnp.asarray(episode.n_key_nodes, jnp.int32)
+    suffix = _route_suffix(nodes, n)
+    remaining = _norm(xy - nodes[0]) + suffix[0]
     f0 = jnp.float32(0.0)
     return SimCarry(k=jnp.int32(0), robot=RobotState(start, jnp.zeros(2, jnp.float32)),
                     key_index=jnp.int32(0), done=reason != RUNNING, reason=reason,
                     path_length=f0, min_static=static, min_obstacle=obst, cum_domega=f0,
                     cum_dheading=f0, recovering_steps=jnp.int32(0), best_remaining=remaining,
-                    last_progress_t=f0, max_stall=f0)
+                    last_progress_t=f0, max_stall=f0, key_nodes=nodes, n_key_nodes=n,
+                    route_origin=xy, replans=jnp.int32(0),
+                    recovery_modes=jnp.zeros(4, jnp.int32))
 
 
 def _row(carry: SimCarry, dt: float):
@@ -364,13 +555,27 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     active = ~carry.done & (carry.k < max_steps)
     pose = carry.robot.pose
     xy = pose[:2]
-    nodes, n = episode.key_nodes, episode.n_key_nodes
+    nodes, n = carry.key_nodes, carry.n_key_nodes
     i = carry.key_index
+    world = episode.world if options.line_of_sight else None
+    need = config.robot_radius + params.safety_distance
     for _ in range(options.key_node_advances):
-        i = _advance(i, xy, nodes, n, episode.start[:2], params.key_node_switch)
+        i = _advance(i, xy, nodes, n, carry.route_origin, params.key_node_switch, world, need,
+                     options.los_samples)
     t = carry.k.astype(jnp.float32) * dt
     sensed = sense(episode.tracks, t, xy, config.sensor_range)
-    out = controller(params, config, carry.robot, nodes[i], episode.goal, episode.world, sensed)
+    # The carrot stays beyond the rollouts' ends (the heading term looks back from there).
+    ahead = params.lookahead + jnp.abs(carry.robot.velocity[0]) * (config.horizon * dt)
+    target = route_target(xy, nodes, n, i, carry.route_origin,
+                          jnp.where(params.lookahead > 0, ahead, 0.0))
+    if config.heading_to_key_node and _takes_speed_limit(controller):
+        limit = approach_speed(pose, nodes, n, i, params, config, carry.route_origin, sensed,
+                               carry.robot.velocity)
+        out = controller(params, config, carry.robot, target, episode.goal, episode.world,
+                         sensed, speed_limit=limit)
+    else:
+        out = controller(params, config, carry.robot, target, episode.goal, episode.world,
+                         sensed)
     v, omega = out.control[0], out.control[1]
     new_pose = integrate(pose, v, omega, dt)
     k1 = carry.k + 1
@@ -386,6 +591,11 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     remaining = _norm(new_xy - nodes[i]) + suffix[i]
     progressed = remaining < carry.best_remaining - options.stuck_progress_m
     last_t = jnp.where(progressed, t1, carry.last_progress_t)
+    mode = getattr(out, "recovery_mode", None)
+    modes = carry.recovery_modes
+    if mode is not None:
+        modes = modes + (jnp.arange(4) == mode).astype(jnp.int32) * out.recovering.astype(
+            jnp.int32)
     new = SimCarry(
         k=k1, robot=RobotState(new_pose, out.control.astype(jnp.float32)), key_index=i,
         done=reason != RUNNING, reason=reason.astype(jnp.int32),
@@ -396,7 +606,9 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         cum_dheading=carry.cum_dheading + jnp.abs(omega) * dt,
         recovering_steps=carry.recovering_steps + out.recovering.astype(jnp.int32),
         best_remaining=jnp.where(progressed, remaining, carry.best_remaining),
-        last_progress_t=last_t, max_stall=jnp.maximum(carry.max_stall, t1 - last_t))
+        last_progress_t=last_t, max_stall=jnp.maximum(carry.max_stall, t1 - last_t),
+        key_nodes=nodes, n_key_nodes=n, route_origin=carry.route_origin, replans=carry.replans,
+        recovery_modes=modes)
     carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
     return carry, (_row(carry, dt), active)
 
@@ -415,8 +627,11 @@ def _finish(params, config, episode, carry: SimCarry, options: SimOptions, rows,
         steps=carry.k, cumulative_abs_domega=carry.cum_domega,
         cumulative_abs_dheading=carry.cum_dheading, stuck=stuck, max_stall_s=carry.max_stall,
         recovering_steps=carry.recovering_steps,
-        final_goal_distance=_norm(carry.robot.pose[:2] - episode.goal),
-        truncated=truncated, trajectory=rows, trajectory_valid=valid)
+        final_goal_distance=_norm(carry.robot.pose[:2] - jnp.asarray(episode.goal)),
+        truncated=truncated, replans=carry.replans,
+        recovery_turn_steps=carry.recovery_modes[1],
+        recovery_back_off_steps=carry.recovery_modes[2],
+        recovery_wait_steps=carry.recovery_modes[3], trajectory=rows, trajectory_valid=valid)
 
 
 def run_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max_steps: int,
@@ -494,6 +709,77 @@ _STATIC = ("config", "max_steps", "options", "keep_trajectory")
 run_episode_jit = jax.jit(run_episode, static_argnames=_STATIC)
 simulate_batch_jit = jax.jit(simulate_batch, static_argnames=_STATIC)
 simulate_sweep_jit = jax.jit(simulate_sweep, static_argnames=_STATIC)
+
+
+@functools.lru_cache(maxsize=32)
+def _block_fns(config: DWAConfig, max_steps: int, options: SimOptions, keep_trajectory: bool):
+    """Jitted pieces of a host-driven run (:func:`run_blocks`); every leaf leads with E."""
+    s = options.block_steps
+
+    def init(params, batch):
+        return jax.vmap(lambda e: init_carry(params, config, e))(batch)
+
+    def block(params, batch, carry):
+        def one(e, c):
+            def body(c, _):
+                c, (row, valid) = sim_step(params, config, e, c, max_steps, options)
+                return c, ((row, valid) if keep_trajectory else None)
+            return jax.lax.scan(body, c, None, length=s)
+        return jax.vmap(one)(batch, carry)
+
+    def finish(params, batch, carry):
+        return jax.vmap(lambda e, c: _finish(params, config, e, c, options, None, None))(
+            batch, carry)
+
+    return jax.jit(init), jax.jit(block), jax.jit(finish)
+
+
+def run_blocks(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_steps: int, *,
+               options: SimOptions = SimOptions(), keep_trajectory: bool = False,
+               between_blocks: Callable | None = None) -> EpisodeOutput:
+    """E episodes run ``options.block_steps`` control steps at a time, the host in between;
+    NumPy outputs, the same as :func:`simulate_batch` (with early exit) when nothing intervenes.
+
+    ``between_blocks(carry, t)``, called after every block while an episode is running, gets the
+    batched :class:`SimCarry` as NumPy arrays and the simulated time ``t`` (s) at the block's end,
+    and returns a carry to continue from (or None: unchanged). Replanning rewrites the route
+    (``key_nodes``, ``n_key_nodes``, ``route_origin``, ``key_index``) of some episodes there.
+    Stops when every episode is done or ``max_steps`` have run.
+    """
+    init, block, finish = _block_fns(config, int(max_steps), options, bool(keep_trajectory))
+    s = options.block_steps
+    n_blocks = -(-int(max_steps) // s)
+    carry = init(params, batch)
+    carry0 = jax.tree.map(np.asarray, carry)
+    parts = []
+    for b in range(n_blocks):
+        carry, ys = block(params, batch, carry)
+        if keep_trajectory:
+            parts.append(jax.tree.map(np.asarray, ys))
+        done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
+        if done.all() or b == n_blocks - 1:
+            break
+        if between_blocks is not None:
+            new = between_blocks(jax.tree.map(np.asarray, carry), float((b + 1) * s * config.dt))
+            if new is not None:
+                carry = new
+    out = jax.tree.map(np.asarray, finish(params, batch, carry))
+    if not keep_trajectory:
+        return out
+    e = int(np.shape(batch.start)[0])
+    rows = np.zeros((e, n_blocks * s, 6), np.float32)
+    valid = np.zeros((e, n_blocks * s), bool)
+    ran = sum(p[1].shape[1] for p in parts)
+    rows[:, :ran] = np.concatenate([p[0] for p in parts], axis=1)
+    valid[:, :ran] = np.concatenate([p[1] for p in parts], axis=1)
+    rows, valid = rows[:, :max_steps], valid[:, :max_steps]
+    final = np.asarray(jax.vmap(lambda c: _row(c, config.dt))(carry))  # shape=(E, 6)
+    rows = np.where((np.arange(max_steps)[None, :] < np.asarray(carry.k)[:, None])[..., None],
+                    rows, final[:, None, :])
+    first = np.asarray(jax.vmap(lambda c: _row(c, config.dt))(carry0))
+    rows = np.concatenate([first[:, None, :], rows], axis=1)
+    valid = np.concatenate([np.ones((e, 1), bool), valid], axis=1)
+    return out._replace(trajectory=rows, trajectory_valid=valid)
 
 
 def _pad_chunk(chunk: EpisodeBatch, size: int) -> EpisodeBatch:

@@ -11,13 +11,22 @@ A sweep file (see ``sweeps/*.toml`` for commented examples)::
     astar_safety_distance = "safety_distance"   # A* smoothing D: the point's safety_distance,
                                      # "robot" (radius + half a cell, as jaxnav simulate), or m
     [search]
-    method = "grid"                  # grid | random (| gradient: not implemented yet)
+    method = "grid"                  # grid | random | gradient
     samples = 64                     # random only
     seed = 0
     [search.space]                   # any DWAParams field
     alpha = [0.02, 0.05, 0.1]        # a list: these values
     delta = {lo = 0.1, hi = 0.4, num = 4}           # a range (grid needs num)
     gamma = {lo = 0.01, hi = 1.0, log = true}       # log-uniform (random) / geometric (grid)
+    [search.gradient]                # gradient only (jaxnav.sweep.gradient; all keys optional)
+    optimizer = "adam"               # adam | adamw | sgd | rmsprop
+    learning_rate = 0.1              # in the unconstrained (sigmoid-logit) space
+    steps = 40                       # optimisation steps (per outer point)
+    batch_size = 8                   # training scenarios per step
+    temperature = {start = 0.5, end = 0.05}          # soft-selection temperature, geometric
+    eval_every = 10                  # steps between hard evaluations on the held-out scenarios
+    patience = 3                     # evaluations without improvement before stopping (0: never)
+    holdout_fraction = 0.25          # or holdout_count = 40
     [params]                         # optional: base values of fields not swept
     goal_tolerance = 0.3
     [objective]                      # score = sum of weight * per-episode metric
@@ -41,7 +50,7 @@ import json
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +69,16 @@ PLANNERS = ("improved", "traditional")
 #: it re-plans), "robot" = robot radius + half a cell (what ``jaxnav simulate`` uses), or metres.
 ASTAR_D_MODES = ("safety_distance", "robot")
 METHODS = ("grid", "random", "gradient")
+
+#: Optimisers ``[search.gradient] optimizer`` may name (optax functions of the same name).
+GRADIENT_OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop")
+#: How the gradient search starts: the base value of each tuned field ([params] or the default,
+#: moved inside its range if need be) or the centre of its range.
+GRADIENT_INITS = ("base", "center")
+#: Fields a gradient search may not tune continuously: they get no useful gradient
+#: (``key_node_switch`` switches discretely) or tuning them would redefine success
+#: (``goal_tolerance``). A list of values (an outer search) is allowed.
+NOT_DIFFERENTIABLE = ("goal_tolerance", "key_node_switch")
 
 #: Per-episode metrics an objective may weigh; all are numeric (booleans count as 0/1). The
 #: evaluator adapter (:mod:`jaxnav.sweep.evaluate`) guarantees each is a column of the results.
@@ -125,6 +144,39 @@ class ScenarioSpec:
 
 
 @dataclass(frozen=True)
+class GradientSpec:
+    """``[search.gradient]``: the optimiser and the relaxation (see :mod:`jaxnav.sweep.gradient`).
+
+    Every field has a default; :meth:`to_dict` is hashed into the config (method gradient only).
+    """
+
+    optimizer: str = "adam"
+    learning_rate: float = 0.1  # step size in the unconstrained (logit) space
+    steps: int = 40  # optimisation steps per outer point
+    batch_size: int = 8  # training scenarios per step
+    temperature_start: float = 0.5  # soft-selection temperature (units of the score spread)
+    temperature_end: float = 0.05  # geometric interpolation from start to end over the steps
+    eval_every: int = 10  # steps between hard evaluations on the held-out scenarios
+    patience: int = 3  # evaluations without improvement before stopping; 0 = never
+    holdout_fraction: float = 0.25  # share of the scenarios held out for evaluation
+    holdout_count: int | None = None  # or an exact number (overrides the fraction)
+    seed: int = 0  # split and minibatches (default: search.seed)
+    init: str = "base"  # "base" | "center"
+    clip_norm: float = 1.0  # per-episode gradient norm clip (unconstrained space); 0 = none
+    gradient_decay: float = 0.95  # SoftOptions.gradient_decay
+    geometry_gradient: str = "full"  # SoftOptions.geometry_gradient
+    progress_weight: float = 0.5  # loss += weight * expected remaining route / route length
+    clearance_weight: float = 0.0  # loss += weight * clearance penalty (m)
+    contact_softness_m: float = 0.05
+    goal_softness_m: float = 0.1
+    clearance_margin_m: float = 0.1
+    max_soft_steps: int | None = None  # cap on the soft episode's scan length; None = time limit
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """A validated sweep. Frozen; :meth:`to_dict` is what the manifest stores and hashes."""
 
@@ -141,6 +193,7 @@ class SweepConfig:
     memory_mb: int = DEFAULT_MEMORY_MB
     name: str | None = None
     source: str | None = None  # the TOML file, if any (not hashed: a copy elsewhere resumes)
+    gradient: GradientSpec | None = None  # [search.gradient], method gradient only
     extra: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -162,14 +215,17 @@ class SweepConfig:
                     "options": dict(sc.options)}
             if sc.generator == "barn":
                 scen["data_dir"] = sc.data_dir
+        search = {"method": self.method, "samples": self.samples, "seed": self.search_seed,
+                  "space": {d.name: d.to_dict() for d in self.space}}
+        if self.gradient is not None:  # only then: grid/random hashes stay as they were
+            search["gradient"] = self.gradient.to_dict()
         return {
             "format": "jaxnav-sweep/1",
             "name": self.name,
             "scenarios": scen,
             "planner": {"name": self.planner,
                         "astar_safety_distance": self.astar_safety_distance},
-            "search": {"method": self.method, "samples": self.samples, "seed": self.search_seed,
-                       "space": {d.name: d.to_dict() for d in self.space}},
+            "search": search,
             "params": dict(self.base_params),
             "objective": dict(self.objective),
             "run": {"chunk_episodes": self.chunk_episodes, "memory_mb": self.memory_mb},
@@ -230,19 +286,16 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
     if search_t is None:
         raise ConfigError("missing section [search]", file=file, field="search")
     v.table(search_t, "search")
-    v.keys(search_t, "search", {"method", "samples", "seed", "space"})
+    v.keys(search_t, "search", {"method", "samples", "seed", "space", "gradient"})
     method = search_t.get("method", "grid")
     v.choice(method, "search.method", METHODS)
-    if method == "gradient":
-        try:
-            import jaxnav.sweep.gradient  # noqa: F401
-        except ImportError:
-            raise ConfigError("method 'gradient' is not implemented yet (use grid or random)",
-                              file=file, field="search.method") from None
-        raise ConfigError("method 'gradient' is run by jaxnav.sweep.gradient, not by run_sweep",
-                          file=file, field="search.method")
     samples = v.int(search_t.get("samples", 64), "search.samples", lo=1)
     search_seed = v.int(search_t.get("seed", 0), "search.seed", lo=0)
+    gradient = None
+    if method == "gradient":
+        gradient = _parse_gradient(v, search_t.get("gradient", {}), search_seed)
+    elif "gradient" in search_t:
+        v.fail("only for method = \"gradient\"", "search.gradient")
 
     params_t = data.get("params", {})
     v.table(params_t, "params")
@@ -260,6 +313,8 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
         if d.name in params_t:
             raise ConfigError(f"'{d.name}' is both swept (search.space) and fixed ([params])",
                               file=file, field=f"params.{d.name}")
+    if method == "gradient":
+        _check_gradient_space(v, space, planner, astar_d)
 
     obj_t = data.get("objective", DEFAULT_OBJECTIVE)
     v.table(obj_t, "objective")
@@ -285,7 +340,90 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
                        search_seed=search_seed, space=tuple(space),
                        base_params=tuple((k, float(base[k])) for k in PARAM_NAMES),
                        objective=tuple(objective), chunk_episodes=chunk, memory_mb=memory_mb,
-                       name=name, source=None if file is None else os.fspath(file))
+                       name=name, source=None if file is None else os.fspath(file),
+                       gradient=gradient)
+
+
+def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:
+    """``[search.gradient]``: every key optional, each checked (errors name the dotted key)."""
+    key = "search.gradient"
+    v.table(t, key)
+    names = {f.name for f in fields(GradientSpec)} - {"temperature_start", "temperature_end"}
+    v.keys(t, key, names | {"temperature"})
+    d = GradientSpec()
+    out: dict[str, Any] = {}
+    if "optimizer" in t:
+        v.choice(t["optimizer"], f"{key}.optimizer", GRADIENT_OPTIMIZERS)
+        out["optimizer"] = t["optimizer"]
+    if "init" in t:
+        v.choice(t["init"], f"{key}.init", GRADIENT_INITS)
+        out["init"] = t["init"]
+    if "geometry_gradient" in t:
+        from jaxnav.sim.soft import GEOMETRY_GRADIENTS
+        v.choice(t["geometry_gradient"], f"{key}.geometry_gradient", GEOMETRY_GRADIENTS)
+        out["geometry_gradient"] = t["geometry_gradient"]
+    for name, lo in (("steps", 1), ("batch_size", 1), ("eval_every", 1), ("patience", 0),
+                     ("holdout_count", 1), ("seed", 0), ("max_soft_steps", 1)):
+        if name in t:
+            out[name] = v.int(t[name], f"{key}.{name}", lo=lo)
+    positive = ("learning_rate", "contact_softness_m", "goal_softness_m")
+    for name in positive + ("clip_norm", "progress_weight", "clearance_weight",
+                            "clearance_margin_m", "holdout_fraction", "gradient_decay"):
+        if name not in t:
+            continue
+        x = v.number(t[name], f"{key}.{name}")
+        if name in positive and x <= 0:
+            v.fail(f"must be > 0, got {x}", f"{key}.{name}")
+        if name in ("clip_norm", "progress_weight", "clearance_weight") and x < 0:
+            v.fail(f"must be >= 0, got {x}", f"{key}.{name}")
+        if name == "holdout_fraction" and not 0 < x < 1:
+            v.fail(f"must lie in (0, 1), got {x}", f"{key}.{name}")
+        if name == "gradient_decay" and not 0 <= x <= 1:
+            v.fail(f"must lie in [0, 1], got {x}", f"{key}.{name}")
+        out[name] = x
+    if "temperature" in t:
+        temp = t["temperature"]
+        if isinstance(temp, dict):
+            v.keys(temp, f"{key}.temperature", {"start", "end"})
+            start = v.number(temp.get("start", d.temperature_start), f"{key}.temperature.start")
+            end = v.number(temp.get("end", d.temperature_end), f"{key}.temperature.end")
+            for k, x in (("start", start), ("end", end)):
+                if x <= 0:
+                    v.fail(f"must be > 0, got {x}", f"{key}.temperature.{k}")
+        else:
+            start = end = v.number(temp, f"{key}.temperature")
+            if start <= 0:
+                v.fail(f"must be > 0 (or a table {{start, end}}), got {start}",
+                       f"{key}.temperature")
+        out["temperature_start"], out["temperature_end"] = start, end
+    out.setdefault("seed", default_seed)
+    return GradientSpec(**out)
+
+
+def _check_gradient_space(v: _Validator, space, planner: str, astar_d) -> None:
+    """A gradient search tunes the ranges and runs an outer search over the lists."""
+    if not any(d.is_range for d in space):
+        v.fail("a gradient search needs at least one range {lo, hi} to tune (lists are an "
+               "outer search over fixed values)", "search.space")
+    for d in space:
+        key = f"search.space.{d.name}"
+        if not d.is_range:
+            continue
+        if d.num is not None:
+            v.fail("num has no meaning in a gradient search (the range bounds the tuned value)",
+                   f"{key}.num")
+        if d.name in NOT_DIFFERENTIABLE:
+            v.fail(f"{d.name} cannot be tuned by gradient (it "
+                   + ("defines success" if d.name == "goal_tolerance" else "switches discretely")
+                   + "): give a list of values for an outer search, or fix it in [params]", key)
+        if d.lo == d.hi:
+            v.fail(f"empty range (lo = hi = {d.lo}): fix the value in [params] instead", key)
+        if (d.name == "safety_distance" and planner == "improved"
+                and astar_d == "safety_distance"):
+            v.fail("the improved A* plans with D = safety_distance here, and D changes the global "
+                   "path discretely: give a list of D values (an outer search, paths planned once "
+                   "per D), or set [planner] astar_safety_distance = \"robot\" (or metres) to tune "
+                   "only the DWA margin", key)
 
 
 def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:

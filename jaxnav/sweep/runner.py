@@ -1,6 +1,8 @@
 """The sweep driver: config -> points -> chunk plan -> chunks (local or Ray) -> store -> summary.
 
-:func:`run_sweep` is what ``jaxnav sweep`` and ``python -m jaxnav.sweep`` call.
+:func:`run_sweep` is what ``jaxnav sweep`` and ``python -m jaxnav.sweep`` call. ``method =
+"gradient"`` is handed to :func:`jaxnav.sweep.gradient.run_gradient` (same folder layout, same
+:class:`SweepResult`).
 """
 
 from __future__ import annotations
@@ -139,6 +141,15 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
     if backend not in BACKENDS:
         raise ConfigError(f"must be one of {', '.join(BACKENDS)}, got {backend!r}",
                           field="backend")
+    if cfg.method == "gradient":
+        # A sequential optimisation in this process (the soft episodes use its JAX devices).
+        if backend != "local":
+            raise ConfigError("method gradient runs in this process: use --backend local",
+                              field="backend")
+        from jaxnav.sweep.gradient import run_gradient
+        out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
+        return run_gradient(cfg, out, resume=resume, quiet=quiet, evaluator=evaluator,
+                            plots=plots)
     if evaluator is None:
         from jaxnav.sweep.evaluate import default_evaluator
         evaluator = default_evaluator()

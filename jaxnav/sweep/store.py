@@ -10,6 +10,16 @@ Layout of ``OUT/``::
     best.json                      {"params": {...}, "objective": ..., "episodes_evaluated": N}
     plots/*.png                    heatmaps, Pareto front, sensitivity curves
 
+``method = "gradient"`` (:mod:`jaxnav.sweep.gradient`) keeps this layout -- its chunks are the
+hard evaluations on the held-out scenarios, one chunk per evaluation (``point_id`` = the
+evaluation's index; extra columns ``outer_id`` and ``step``), so ``summary.csv`` has one row per
+evaluation and ``best.json`` is the best one, with ``episodes_evaluated`` counting every episode
+simulated (soft and hard) and ``held_out`` the held-out figures -- and adds::
+
+    gradient_log.parquet           one row per optimisation step (loss, gradient norm,
+                                   temperature, parameters, held-out objective where evaluated)
+    gradient_state.npz             optimiser checkpoint at the last evaluation (for --resume)
+
 Every file is written to a temporary name in the same folder (``.NAME.tmp-PID``), flushed,
 fsync'ed and moved over the final name with :func:`os.replace`, then the folder is fsync'ed: a
 reader sees the old file or the new one, never half of one. A chunk file that exists is
