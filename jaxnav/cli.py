@@ -234,6 +234,31 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from jaxnav.sweep.compare import run_comparison
+    res = run_comparison(args.config, args.out, resume=args.resume, quiet=args.quiet,
+                         methods=args.only)
+    print(res.markdown)
+    print(f"jaxnav compare: table at {res.out_dir / 'comparison.md'} ({res.wall_s:.0f} s)",
+          file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- verify
+def cmd_verify(args) -> int:
+    from jaxnav.verify import verify_results
+    report = verify_results(args.results, args.scenarios, substeps=args.substeps)
+    s = report.summary()
+    if args.json:
+        _print_json(s)
+    else:
+        for p in s["problems"]:
+            print(p)
+        print(f"{s['ok']} of {s['episodes']} results hold up; {s['successes_verified']} of "
+              f"{s['successes']} successes verified")
+    return 0 if report.ok else 1
+
+
 # ---------------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     from jaxnav.reproduce import run_reproduce
@@ -345,6 +370,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local JAX devices, or Ray tasks (RAY_ADDRESS picks the cluster)")
     s.add_argument("--quiet", action="store_true", help="no progress on stderr")
     s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("compare", help="defaults vs grid vs random vs gradient, held out",
+                       description="Tune with each method on training scenarios, then evaluate "
+                       "every method's best with the hard planner on held-out test scenarios "
+                       "(see sweeps/compare_methods.toml). Writes comparison.md/.csv/.json.")
+    s.add_argument("config", type=Path, help="comparison TOML, e.g. sweeps/compare_methods.toml")
+    s.add_argument("--out", type=Path, default=None,
+                   help="results folder (default out/compare/<config stem>)")
+    s.add_argument("--resume", action="store_true", help="continue interrupted tuning sweeps")
+    s.add_argument("--only", nargs="+", default=None, metavar="ROW",
+                   help="run only these rows (and the reference)")
+    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("verify", help="recompute what episode results claim, independently",
+                       description="Check `jaxnav simulate --json` results against their "
+                       "scenario files with an independent NumPy recomputation: start pose, "
+                       "kinematic limits, unicycle integration, clearance at and between the "
+                       "rows, goal distance, time limit. Exit 1 when a claim does not hold.")
+    s.add_argument("results", type=Path, help="JSON lines from `jaxnav simulate --json`")
+    s.add_argument("scenarios", nargs="*", type=Path,
+                   help="the scenario files (matched by name, else by order)")
+    s.add_argument("--substeps", type=int, default=4,
+                   help="points checked between two trajectory rows (default 4)")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON object")
+    s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("bench", help="measure speed (the one place that measures)")
     s.add_argument("what", choices=["astar", "dwa", "sweep"])
