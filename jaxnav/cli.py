@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from jaxnav.errors import JaxnavError
+from jaxnav.errors import ConfigError, JaxnavError
 
 
 class UsageError(JaxnavError):
@@ -261,8 +261,17 @@ def cmd_verify(args) -> int:
 
 # ---------------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
-    from jaxnav.reproduce import run_reproduce
     out = Path(args.out)
+    if args.navigation:
+        from jaxnav.reproduce.navigation import run_navigation
+        if args.count < 1:
+            raise ConfigError(f"must be >= 1, got {args.count}", field="--count")
+        res = run_navigation(out, count=args.count, seed=args.nav_seed)
+        print(res["markdown"])
+        print(f"jaxnav reproduce --navigation: table at {out / 'navigation.md'}",
+              file=sys.stderr)
+        return 0
+    from jaxnav.reproduce import run_reproduce
     run_reproduce(out, quick=args.quick, seed=args.seed)
     print(f"jaxnav reproduce: report at {out / 'report.md'}", file=sys.stderr)
     return 0
@@ -356,6 +365,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default out/reproduce)")
     s.add_argument("--quick", action="store_true", help="few maps per table (minutes)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--navigation", action="store_true",
+                   help="only the four planners on generated warehouse scenarios, verified")
+    s.add_argument("--count", type=int, default=200,
+                   help="--navigation: scenarios (default 200)")
+    s.add_argument("--nav-seed", type=int, default=7,
+                   help="--navigation: generator seed (default 7)")
     s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",

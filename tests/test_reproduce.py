@@ -21,7 +21,8 @@ from jaxnav.reproduce.paper import PAPER_GROUPS, groups_0based, table1_changes
 # A setting small enough for the test suite (the compile of each simulator batch dominates).
 TINY = {"maps_per_group": 2, "dwa_scenarios": 2, "comparison_scenarios": 2,
         "robustness_per_speed": 1, "speeds": (0.3, 0.6), "sensitivity_densities": (0.2, 0.3),
-        "gif_frames": 6, "bootstrap": 30, "timing_rerun": False}
+        "gif_frames": 6, "bootstrap": 30, "timing_rerun": False,
+        "navigation_scenarios": 2}
 
 CSV_FILES = ("table1.csv", "table2.csv", "table1_2.csv", "ablation.csv", "robustness.csv",
              "table1_density.csv")
@@ -170,6 +171,25 @@ def test_same_seed_same_numbers(runs):
         hb, rb = _without_timing(*_read(b / name))
         assert ha == hb, name
         assert ra == rb, name
+
+
+@pytest.mark.slow
+def test_navigation_table_is_verified_and_seeded(runs):
+    (a, ra), (b, _) = runs
+    header, rows = _read(a / "navigation" / "navigation.csv")
+    assert [r["planner"] for r in rows] == ["improved", "traditional", "astar-apf", "rrt-dwa"]
+    for r in rows:
+        n = int(r["episodes"])
+        assert n == 2
+        rates = [float(r[f"{k}_rate"]) for k in ("success", "collision", "timeout", "no_path")]
+        assert sum(rates) == pytest.approx(1.0)
+        assert int(r["successes_verified"]) == round(float(r["success_rate"]) * n)
+        assert int(r["verify_problems"]) == 0
+    assert _without_timing(header, rows) == _without_timing(*_read(b / "navigation" /
+                                                                   "navigation.csv"))
+    assert "Navigation on generated warehouses" in (a / "report.md").read_text()
+    for planner in ("improved", "rrt-dwa"):  # the results are there to be rechecked
+        assert (a / "navigation" / "results" / f"{planner}.jsonl").is_file()
 
 
 @pytest.mark.slow

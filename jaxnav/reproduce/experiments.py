@@ -65,6 +65,8 @@ class ReproduceSizes:
         gif_frames: frames per GIF (Figs. 9-10).
         bootstrap: resamples for the confidence intervals of relative changes.
         timing_rerun: simulate every batch twice and report the second (compiled) run's times.
+        navigation_scenarios: generated 24 x 24 m warehouse scenarios on which the four
+            planners are compared and verified (:mod:`jaxnav.reproduce.navigation`).
     """
 
     maps_per_group: int = 100
@@ -79,6 +81,7 @@ class ReproduceSizes:
     gif_frames: int = 120
     bootstrap: int = 1000
     timing_rerun: bool = True
+    navigation_scenarios: int = 200
 
     @classmethod
     def full(cls, **overrides) -> ReproduceSizes:
@@ -88,7 +91,7 @@ class ReproduceSizes:
     def quick(cls, **overrides) -> ReproduceSizes:
         values = {"maps_per_group": 5, "dwa_scenarios": 8, "comparison_scenarios": 4,
                   "robustness_per_speed": 3, "speeds": (0.2, 0.5, 0.8), "gif_frames": 40,
-                  "bootstrap": 200}
+                  "bootstrap": 200, "navigation_scenarios": 12}
         values.update(overrides)
         return cls(**values)
 
@@ -114,6 +117,10 @@ class Seeds:
     @property
     def figure(self) -> int:  # Figs. 9-10 map candidates: uniform(20, 20, 0.2, figure * 100 + k)
         return 30_000 + self.seed
+
+    @property
+    def navigation(self) -> int:  # generate_scenarios("warehouse", n, navigation)
+        return 7 + self.seed
 
     @property
     def table1_2_obstacles(self) -> int:  # SeedSequence(table1_2_obstacles, spawn_key=(i,))

@@ -160,12 +160,19 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
         mismatches[f"table 1-2 {ex.TABLE1_2_CONTROL}"] = r.mismatches
     t12 = ex.table1_2_rows(t12_runs)
 
+    # ---------------------------------------------------------------- navigation
+    from jaxnav.reproduce.navigation import run_navigation
+    nav = run_navigation(out / "navigation", count=sz.navigation_scenarios,
+                         seed=seeds.navigation, progress=progress)
+    log("navigation: written")
+
     # ---------------------------------------------------------------- write
     tables = {"table1.csv": t1, "table2.csv": t2, "table1_2.csv": t12, "ablation.csv": abl,
               "robustness.csv": rob_rows, "table1_density.csv": t1_dens}
     for name, rows in tables.items():
         report.write_csv(rows, out / name)
-    files = ["report.md", "summary.json", *CSV_FILES, *files]
+    files = ["report.md", "summary.json", *CSV_FILES, *files,
+             *(f"navigation/{f}" for f in nav["files"])]
     meta["machine"]["load_average_end"] = load_average()
     meta["wall_s"] = time.perf_counter() - t_start
     meta["mismatches"] = mismatches
@@ -174,12 +181,16 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
                       "table1_2_scenarios": len(t12_scn), "robustness_scenarios": len(rob),
                       "table2_skipped": t2_skipped, "robustness_skipped": rob_skipped}
     text = report.render(tables, t1_extra, meta, files)
+    text += ("\n## Navigation on generated warehouses (beyond the paper)\n\n" + nav["markdown"]
+             + "\nScenarios, every planner's results and `navigation.csv` are in `navigation/`; "
+             "`jaxnav verify navigation/results/improved.jsonl navigation/scenarios/*.json` "
+             "rechecks them.\n")
     (out / "report.md").write_text(text)
     wall = time.perf_counter() - t_start
     head = report.headline(tables, t1_extra)
     summary = {"quick": quick, "seeds": seeds.as_dict(), "sizes": dataclasses.asdict(sz),
                "counts": meta["counts"], "machine": meta["machine"], "wall_s": wall,
-               "mismatches": mismatches, "headline": head}
+               "mismatches": mismatches, "headline": head, "navigation": nav["rows"]}
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=1) + "\n")
     log(f"done in {wall:.1f} s: {len(files)} files in {out}")
     return {"out_dir": str(out), "files": files, "sizes": sz, "seeds": seeds.as_dict(),
