@@ -150,16 +150,55 @@ def test_safety_distance_replans(tiny, tmp_path):
     res = run_sweep(cfg, tmp_path / "d", quiet=True, plots=False)
     df = res.results()
     from jaxnav.astar import AStarConfig, plan
+    from jaxnav.dwa.types import DWAConfig
     from jaxnav.sim import load_scenario
     files = sorted((root / "scn").glob("*.json"))
+    cspace = 0
     for _, row in df.iterrows():
         s = load_scenario(files[row["scenario_id"]])
-        g = s.grid
-        p = plan(g, tuple(g.world_to_cell(s.start[:2])), tuple(g.world_to_cell(s.goal)),
-                 AStarConfig.improved(safety_distance=row["safety_distance"]))
+        sd = row["safety_distance"]
+        # Reference: A* smoothing with D = the point's safety_distance, on the map with every
+        # cell blocked whose centre is within radius + margin of a blocked square (the
+        # configuration space simulate plans in; margin = max(D, hard margin) first).
+        radius, hard = 0.3, DWAConfig.improved().hard_margin
+        occ = s.grid.occupancy | (s.grid.distance_field < radius + max(sd, hard))
+        a, b = tuple(s.grid.world_to_cell(s.start[:2])), tuple(s.grid.world_to_cell(s.goal))
+        if occ[a[1], a[0]] or occ[b[1], b[0]]:
+            continue  # start/goal inside the margin: simulate frees its surroundings
+        p = plan(s.grid.with_occupancy(occ), a, b, AStarConfig.improved(safety_distance=sd))
+        if not p.found:
+            continue  # simulate falls back to smaller margins
+        cspace += 1
         assert row["key_nodes"] == len(p.key_nodes)
         assert row["plan_length"] == pytest.approx(p.length)
+    assert cspace >= 3  # the reference covered enough rows to mean something
     assert len(list((tmp_path / "d" / "cache").glob("plans-*.npz"))) == 2  # one per D
+
+
+def test_rows_equal_simulate_with_replanning(tmp_path):
+    """A static obstacle that appears on the route: the sweep replans exactly as simulate."""
+    from jaxnav.sim import load_scenario, simulate
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import ObstacleSpec, save_scenario
+    (tmp_path / "scn").mkdir()
+    scns = room_scenarios(2, 5, n_obstacles=1, time_limit=15.0)[0]
+    for i, s in enumerate(scns):
+        mid = ((s.start[0] + s.goal[0]) / 2, (s.start[1] + s.goal[1]) / 2)
+        s = s.with_(obstacles=s.obstacles + (ObstacleSpec("static", mid, (0.0, 0.0), 0.4,
+                                                          appear_at=1.0),))
+        save_scenario(s, tmp_path / "scn" / f"r{i}.json")
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(TOML.replace("alpha = [0.05, 0.2]", "alpha = [0.05]"))
+    df = run_sweep(cfg, tmp_path / "o", quiet=True, plots=False).results()
+    files = sorted((tmp_path / "scn").glob("*.json"))
+    ref = simulate([load_scenario(f) for f in files], "improved", params={"alpha": 0.05},
+                   keep_trajectory=False)
+    assert sum(r["replans"] for r in ref) >= 1  # the case this test is about
+    rows = df.sort_values("scenario_id")
+    for (_, row), r in zip(rows.iterrows(), ref):
+        assert row["reason"] == r["reason"] and row["steps"] == r["steps"]
+        assert row["path_length"] == pytest.approx(r["path_length"], rel=1e-5, abs=1e-5)
+        assert row["min_clearance"] == pytest.approx(r["min_clearance"], rel=1e-5, abs=1e-5)
 
 
 def test_barn_scenarios(bench):

@@ -41,6 +41,7 @@ from jaxnav.sim.episode import (
     REASONS,
     SimOptions,
     _pad_chunk,
+    auto_subdivide,
     batch_scenarios,
     batch_shapes,
     robot_config,
@@ -48,21 +49,25 @@ from jaxnav.sim.episode import (
     run_chunked,
     steps_for,
 )
+from jaxnav.sim.scenario import Scenario, scenarios_from, static_clearance
 
 #: Control steps between two replanning checks (1 s at dt 0.1 s).
 REPLAN_BLOCK_STEPS = 10
 #: Key-node slots added to a batch that may replan (a detour has more nodes).
 REPLAN_EXTRA_NODES = 16
+#: Shapes of a batch are rounded up to multiples of this (nearby sizes share one compilation).
+SHAPE_MULTIPLE = 8
 
 
-def _has_static(scenarios) -> bool:
-    return any(o.kind == "static" for s in scenarios for o in s.obstacles)
+def has_static(scenario: Scenario) -> bool:
+    """Whether ``scenario`` has a static obstacle that is not on its map (what replanning
+    reacts to)."""
+    return any(o.kind == "static" for o in scenario.obstacles)
 
 
-def jax_tree_take(out, n):
+def _tree_take(out, n):
     import jax
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
-from jaxnav.sim.scenario import Scenario, scenarios_from, static_clearance
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,10 @@ class Pipeline:
         controller: local controller with ``dwa_step``'s signature, or None for ``dwa_step``.
         replan: ``replan(requests, params) -> list[key_nodes | None]`` or None (no replanning);
             each request is a :class:`ReplanRequest`; None in the answer keeps the old route.
+        astar: for pipelines whose global planner is A* in configuration space
+            (:func:`plan_routes`): factory of its ``AStarConfig``, so that
+            :func:`global_plans` can plan with another one (a sweep's smoothing distance D);
+            None for other planners.
     """
 
     name: str
@@ -95,6 +104,7 @@ class Pipeline:
     dwa_config: Callable[[], DWAConfig]
     controller: Callable | None = None
     replan: Callable | None = None
+    astar: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -292,14 +302,22 @@ def improved_safety_distance(grid, robot_radius: float) -> float:
     return float(robot_radius) + 0.5 * grid.resolution
 
 
-def _plan_improved(scenarios, params, configs):
+def _improved_astar():
     from jaxnav.astar import AStarConfig
-    return _astar_plans(scenarios, AStarConfig.improved(), params, configs)
+    return AStarConfig.improved()
+
+
+def _traditional_astar():
+    from jaxnav.astar import AStarConfig
+    return AStarConfig.traditional()
+
+
+def _plan_improved(scenarios, params, configs):
+    return _astar_plans(scenarios, _improved_astar(), params, configs)
 
 
 def _plan_traditional(scenarios, params, configs):
-    from jaxnav.astar import AStarConfig
-    return _astar_plans(scenarios, AStarConfig.traditional(), params, configs)
+    return _astar_plans(scenarios, _traditional_astar(), params, configs)
 
 
 def _replan_improved(requests, params):
@@ -315,8 +333,9 @@ def _replan_improved(requests, params):
 
 
 register_pipeline(Pipeline("improved", _plan_improved, DWAConfig.improved,
-                           replan=_replan_improved))
-register_pipeline(Pipeline("traditional", _plan_traditional, DWAConfig.traditional))
+                           replan=_replan_improved, astar=_improved_astar))
+register_pipeline(Pipeline("traditional", _plan_traditional, DWAConfig.traditional,
+                           astar=_traditional_astar))
 
 
 # ------------------------------------------------------------------------------ replanning
@@ -431,11 +450,143 @@ def _label(s: Scenario, i: int) -> str:
     return s.name or (os.fspath(s.file) if s.file else f"scenario[{i}]")
 
 
+def episode_configs(scenarios: Sequence[Scenario], base: DWAConfig) -> list[DWAConfig]:
+    """The DWA configuration of each scenario's episode: ``base`` with the scenario's ``robot``
+    overrides, and one obstacle padding for all (the most obstacles of any scenario, at least
+    ``base.max_obstacles``), so that groups differ only where the robot does."""
+    configs = []
+    for s in scenarios:
+        c = robot_config(base, s.robot)
+        if len(s.obstacles) > c.max_obstacles:
+            c = dataclasses.replace(c, max_obstacles=len(s.obstacles))
+        configs.append(c)
+    k = max([base.max_obstacles] + [c.max_obstacles for c in configs])
+    return [dataclasses.replace(c, max_obstacles=k) for c in configs]
+
+
+def global_plans(scenarios: Sequence[Scenario], planner: str = "improved", params=None, *,
+                 configs: Sequence[DWAConfig] | None = None, config: DWAConfig | None = None,
+                 astar_config=None) -> list[GlobalPlan]:
+    """The global plan of every scenario, as :func:`simulate` plans it (CPU; A* queries in
+    parallel through ``plan_many``).
+
+    Args:
+        scenarios: S scenarios.
+        planner: a registered pipeline name.
+        params: ``DWAParams`` / dict / None (:func:`as_params`); the A* pipelines read
+            ``safety_distance`` (the configuration-space margin, :func:`plan_margins`).
+        configs: the episodes' DWA configurations (:func:`episode_configs`); default: from
+            ``config`` (default: the pipeline's) and the scenarios.
+        astar_config: plan with this ``AStarConfig`` instead of the pipeline's own (same
+            configuration space and margins); only for A* pipelines (``Pipeline.astar``).
+    """
+    scenarios = list(scenarios)
+    if not scenarios:
+        return []
+    pipe = get_pipeline(planner)
+    p = as_params(params)
+    if configs is None:
+        configs = episode_configs(scenarios, config if config is not None
+                                  else pipe.dwa_config())
+    if astar_config is None:
+        return pipe.plan(scenarios, p, list(configs))
+    if pipe.astar is None:
+        raise ConfigError(f"planner {planner!r} does not plan with A*: no astar_config",
+                          field="astar_config")
+    return _astar_plans(scenarios, astar_config, p, list(configs))
+
+
+def sim_options(planner: str = "improved", options: SimOptions | None = None) -> SimOptions:
+    """The :class:`SimOptions` :func:`simulate` runs ``planner``'s episodes with: ``options``
+    (default: early exit on) with the pipeline's controller."""
+    pipe = get_pipeline(planner)
+    opts = options if options is not None else SimOptions(early_exit=True)
+    if pipe.controller is not None and opts.controller is None:
+        opts = dataclasses.replace(opts, controller=pipe.controller)
+    return opts
+
+
+def episode_shapes(scenarios: Sequence[Scenario], key_nodes_list, *,
+                   replanning: bool = False) -> dict:
+    """Padded batch shapes (:func:`jaxnav.sim.episode.batch_shapes`) rounded up to
+    :data:`SHAPE_MULTIPLE`, with the DWA world the padded map times the subdivision: maps that
+    pad to one map shape (a 15- and a 16-cell corridor) then share one world shape, hence one
+    compilation. ``replanning`` adds :data:`REPLAN_EXTRA_NODES` key-node slots."""
+    shapes = batch_shapes(scenarios, key_nodes_list, multiple=SHAPE_MULTIPLE)
+    k = max(auto_subdivide(s.grid.resolution, shape=s.grid.shape) for s in scenarios)
+    (h, w), (hw, ww) = shapes["map"], shapes["world"]
+    shapes["world"] = (max(hw, h * k), max(ww, w * k))
+    if replanning:
+        shapes["key_nodes"] += REPLAN_EXTRA_NODES
+    return shapes
+
+
+def run_planned(scenarios: Sequence[Scenario], key_nodes_list, params, config: DWAConfig,
+                planner: str = "improved", *, options: SimOptions | None = None,
+                keep_trajectory: bool = False, chunk_size: int = 256, replan: bool = True,
+                shapes: dict | None = None):
+    """The episodes of scenarios that share one DWA configuration, each following its global
+    plan's key nodes, as :func:`simulate` runs them: chunks of ``chunk_size`` (padded, so
+    that every chunk compiles once); a chunk with a static obstacle not on the map runs in
+    blocks of :data:`REPLAN_BLOCK_STEPS` with the pipeline's replanning between them (when
+    the pipeline replans and ``replan``).
+
+    Args:
+        scenarios: E scenarios (their robot overrides already in ``config``).
+        key_nodes_list: E arrays ``(M_i, 2)`` m, the global plans' key nodes.
+        params: one ``DWAParams`` (or dict / None) for every episode.
+        config: the episodes' DWA configuration (:func:`episode_configs`).
+        planner: the pipeline (its controller and replanning).
+        options: as :func:`sim_options`.
+        shapes: padded shapes (default :func:`episode_shapes` of these scenarios).
+
+    Returns:
+        ``(out, replan_failures)``: :class:`jaxnav.sim.episode.EpisodeOutput` with NumPy
+        leaves of leading size E, and the failed replans per episode, int64 ``(E,)``.
+    """
+    import jax
+    pipe = get_pipeline(planner)
+    p = as_params(params)
+    opts = sim_options(planner, options)
+    scenarios = list(scenarios)
+    kns = list(key_nodes_list)
+    replanning = pipe.replan is not None and replan
+    if shapes is None:
+        shapes = episode_shapes(scenarios, kns, replanning=replanning)
+    max_steps = steps_for(scenarios, config.dt, multiple=opts.block_steps)
+    # Replanning looks between blocks: short ones, so that it reacts within a second or so.
+    block_opts = dataclasses.replace(opts, block_steps=min(opts.block_steps,
+                                                           REPLAN_BLOCK_STEPS))
+    outs, fails = [], []
+    size = max(1, min(chunk_size, len(scenarios)))
+    for lo in range(0, len(scenarios), size):
+        chunk = scenarios[lo:lo + size]
+        batch = batch_scenarios(chunk, kns[lo:lo + size], config, shapes=shapes)
+        if replanning and any(has_static(s) for s in chunk):
+            padded = _pad_chunk(batch, size)
+            hook = _Replanner(pipe, p, config, chunk + [chunk[-1]] * (size - len(chunk)),
+                              padded, real=len(chunk))
+            out = run_blocks(p, config, padded, max_steps, options=block_opts,
+                             keep_trajectory=keep_trajectory, between_blocks=hook)
+            outs.append(_tree_take(out, len(chunk)))
+            fails.append(hook.failures[:len(chunk)])
+        else:
+            outs.append(run_chunked(p, config, batch, max_steps, chunk_size=size,
+                                    options=opts, keep_trajectory=keep_trajectory,
+                                    pad_chunks=True))
+            fails.append(np.zeros(len(chunk), np.int64))
+    out = jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
+    return out, np.concatenate(fails)
+
+
 def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str | os.PathLike,
              planner: str = "improved", params=None, *, config: DWAConfig | None = None,
              keep_trajectory: bool = True, chunk_size: int = 256,
              options: SimOptions | None = None, replan: bool = True) -> list[dict]:
     """Plan and simulate scenarios; one result dict per scenario, in order.
+
+    The steps are public, for drivers that run many of these (``jaxnav.sweep``):
+    :func:`episode_configs`, :func:`global_plans`, :func:`run_planned`.
 
     Args:
         scenarios: Scenario objects and/or paths of ``jaxnav-scenario/1`` files (or one of them).
@@ -470,21 +621,8 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
         return []
     pipe = get_pipeline(planner)
     p = as_params(params)
-    base = config if config is not None else pipe.dwa_config()
-    opts = options if options is not None else SimOptions(early_exit=True)
-    if pipe.controller is not None and opts.controller is None:
-        opts = dataclasses.replace(opts, controller=pipe.controller)
-    configs = []
-    for s in scenarios:
-        c = robot_config(base, s.robot)
-        if len(s.obstacles) > c.max_obstacles:
-            c = dataclasses.replace(c, max_obstacles=len(s.obstacles))
-        configs.append(c)
-    # One obstacle padding for all, so that groups differ only where the robot does.
-    k = max(c.max_obstacles for c in configs)
-    configs = [dataclasses.replace(c, max_obstacles=k) for c in configs]
-
-    plans = pipe.plan(scenarios, p, configs)
+    configs = episode_configs(scenarios, config if config is not None else pipe.dwa_config())
+    plans = global_plans(scenarios, planner, p, configs=configs)
     results: list[dict | None] = [None] * len(scenarios)
     groups: dict[DWAConfig, list[int]] = {}
     for i, (s, pl) in enumerate(zip(scenarios, plans)):
@@ -493,45 +631,18 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
         else:
             results[i] = _no_path_result(s, i, planner, p, configs[i], pl, keep_trajectory)
 
-    replanning = pipe.replan is not None and replan
-    # Replanning looks between blocks: short ones, so that it reacts within a second or so.
-    block_opts = dataclasses.replace(opts, block_steps=min(opts.block_steps,
-                                                           REPLAN_BLOCK_STEPS))
     for cfg, idx in groups.items():
-        group = [scenarios[i] for i in idx]
-        kns = [plans[i].key_nodes for i in idx]
-        shapes = batch_shapes(group, kns, multiple=8)
-        max_steps = steps_for(group, cfg.dt, multiple=opts.block_steps)
-        if replanning:
-            # Room for longer routes after a replan.
-            shapes = {**shapes, "key_nodes": shapes["key_nodes"] + REPLAN_EXTRA_NODES}
         t0 = time.perf_counter()
-        outs = []
-        size = max(1, min(chunk_size, len(idx)))
-        for lo in range(0, len(idx), size):
-            chunk = group[lo:lo + size]
-            batch = batch_scenarios(chunk, kns[lo:lo + size], cfg, shapes=shapes)
-            if replanning and _has_static(chunk):
-                padded = _pad_chunk(batch, size)
-                hook = _Replanner(pipe, p, cfg, chunk + [chunk[-1]] * (size - len(chunk)),
-                                  padded, real=len(chunk))
-                out = run_blocks(p, cfg, padded, max_steps, options=block_opts,
-                                 keep_trajectory=keep_trajectory, between_blocks=hook)
-                outs.append((jax_tree_take(out, len(chunk)), hook.failures[:len(chunk)]))
-            else:
-                outs.append((run_chunked(p, cfg, batch, max_steps, chunk_size=size, options=opts,
-                                         keep_trajectory=keep_trajectory, pad_chunks=True),
-                             np.zeros(len(chunk), np.int64)))
-        sim_wall = time.perf_counter() - t0
-        share = sim_wall / len(idx)
-        j = 0
-        for out, failures in outs:
-            for e in range(int(out.steps.shape[0])):
-                i = idx[j]
-                results[i] = _result(scenarios[i], i, planner, p, cfg, plans[i], out, e,
-                                     keep_trajectory, share)
-                results[i]["replan_failures"] = int(failures[e])
-                j += 1
+        out, failures = run_planned([scenarios[i] for i in idx], [plans[i].key_nodes
+                                                                  for i in idx],
+                                    p, cfg, planner, options=options,
+                                    keep_trajectory=keep_trajectory, chunk_size=chunk_size,
+                                    replan=replan)
+        share = (time.perf_counter() - t0) / len(idx)
+        for e, i in enumerate(idx):
+            results[i] = _result(scenarios[i], i, planner, p, cfg, plans[i], out, e,
+                                 keep_trajectory, share)
+            results[i]["replan_failures"] = int(failures[e])
     return results
 
 
@@ -550,17 +661,25 @@ def _common(s, i, planner, p, cfg, pl: GlobalPlan):
     }
 
 
-def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
+def start_clearances(s: Scenario, config: DWAConfig) -> tuple[float, float | None]:
+    """Clearance (m) of the robot disc at the start at t = 0 to the static map and to the
+    obstacles present then (None: none present): what an episode that is not simulated (no
+    path) reports."""
     from jaxnav.sim.obstacles import obstacle_positions, obstacles_present, tracks_from_specs
-    # Nothing moves: the robot stands at the start; report its clearance there at t = 0.
-    static = static_clearance(s.grid, s.start[:2]) - cfg.robot_radius
+    static = static_clearance(s.grid, s.start[:2]) - config.robot_radius
     obst = None
     if s.obstacles:
         tr = tracks_from_specs(s.obstacles, len(s.obstacles))
         pos = np.asarray(obstacle_positions(tr, 0.0))
         present = np.asarray(obstacles_present(tr, 0.0))
-        gaps = np.hypot(*(pos - np.asarray(s.start[:2])).T) - tr.radius - cfg.robot_radius
+        gaps = np.hypot(*(pos - np.asarray(s.start[:2])).T) - tr.radius - config.robot_radius
         obst = float(gaps[present].min()) if present.any() else None
+    return static, obst
+
+
+def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
+    # Nothing moves: the robot stands at the start; report its clearance there at t = 0.
+    static, obst = start_clearances(s, cfg)
     r = _common(s, i, planner, p, cfg, pl)
     r.update({
         "success": False, "collision": False, "reason": "no_path", "travel_time": 0.0,

@@ -22,7 +22,7 @@ import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -136,19 +136,23 @@ def load_scenarios(cfg) -> tuple[list, np.ndarray]:
 # ------------------------------------------------------------------------------ global paths
 @dataclass
 class PlanSet:
-    """Global plans of all S scenarios for one safety distance D."""
+    """Global plans of all S scenarios for one :class:`PlanKey`, as ``jaxnav simulate`` makes
+    them (:func:`jaxnav.sim.api.global_plans`)."""
 
     found: np.ndarray  # shape=(S,), bool
     key_nodes: list  # S arrays (M_i, 2), float64, m
     length: np.ndarray  # shape=(S,), float64, m (NaN when not found)
     expanded: np.ndarray  # shape=(S,), int64
+    margin: np.ndarray | None = None  # shape=(S,), float64, m beyond the robot radius the
+    # configuration space kept (NaN: planned on the raw map or not found)
 
     def to_bytes(self) -> bytes:
         counts = np.array([len(k) for k in self.key_nodes], np.int64)
         flat = (np.concatenate(self.key_nodes) if counts.sum() else np.zeros((0, 2)))
+        margin = self.margin if self.margin is not None else np.full(len(counts), np.nan)
         buf = io.BytesIO()
         np.savez(buf, found=self.found, counts=counts, flat=flat, length=self.length,
-                 expanded=self.expanded)
+                 expanded=self.expanded, margin=margin)
         return buf.getvalue()
 
     @classmethod
@@ -157,78 +161,108 @@ class PlanSet:
             counts, flat = z["counts"], z["flat"]
             offs = np.concatenate([[0], np.cumsum(counts)])
             nodes = [flat[offs[i]:offs[i + 1]] for i in range(len(counts))]
-            return cls(z["found"], nodes, z["length"], z["expanded"])
+            return cls(z["found"], nodes, z["length"], z["expanded"], z["margin"])
+
+    @classmethod
+    def from_plans(cls, plans) -> PlanSet:
+        """From ``GlobalPlan`` objects (:func:`jaxnav.sim.api.global_plans`)."""
+        def metric(pl, name, default):
+            v = pl.metrics.get(name)
+            return default if v is None else v
+        return cls(
+            found=np.array([bool(pl.found) for pl in plans], bool),
+            key_nodes=[np.asarray(pl.key_nodes, np.float64).reshape(-1, 2) if pl.found
+                       else np.zeros((0, 2)) for pl in plans],
+            length=np.array([float(metric(pl, "plan_length", np.nan)) if pl.found else np.nan
+                             for pl in plans], np.float64),
+            expanded=np.array([int(metric(pl, "plan_expanded", 0)) for pl in plans], np.int64),
+            margin=np.array([float(metric(pl, "plan_margin", np.nan)) if pl.found else np.nan
+                             for pl in plans], np.float64))
 
 
-def plan_key(cfg, safety_distance) -> float | None:
-    """The A* smoothing distance D (m) a point plans with, or None where D is not one number
-    for the whole sweep: the traditional planner (no smoothing) or ``"robot"`` mode (radius +
-    half a cell, per map)."""
+class PlanKey(NamedTuple):
+    """What a sweep point's global plans depend on (one :class:`PlanSet` per distinct key).
+
+    ``jaxnav simulate`` plans in the robot's configuration space with the margin
+    ``params.safety_distance`` (:func:`jaxnav.sim.api.plan_margins`) and the pipeline's own
+    A* configuration; ``[planner] astar_safety_distance`` may set the improved A*'s smoothing
+    distance D instead (:data:`jaxnav.sweep.config.ASTAR_D_MODES`).
+    """
+
+    astar_d: float | None  # m: improved A* smoothing D; None = the pipeline's A* (as simulate)
+    safety_distance: float  # m, float32-exact: the point's soft margin (configuration space)
+
+    def __str__(self) -> str:
+        d = "simulate's" if self.astar_d is None else f"{self.astar_d:g} m"
+        return f"D {d}, margin {self.safety_distance:g} m"
+
+
+def plan_key(cfg, safety_distance) -> PlanKey:
+    """The :class:`PlanKey` of a point with this ``safety_distance`` (m).
+
+    - ``"robot"`` (and the traditional planner, which does not smooth): exactly as ``jaxnav
+      simulate`` plans, so rows equal ``simulate``'s;
+    - ``"safety_distance"``: the improved A* smooths with D = the point's safety_distance;
+    - a number: D = that many metres.
+
+    The configuration-space margin is the point's safety_distance in every mode (as in
+    ``simulate``), so a sweep over safety_distance plans once per value.
+    """
+    sd = float(np.float32(safety_distance))  # what DWAParams holds, hence what simulate plans
     mode = cfg.astar_safety_distance
     if cfg.planner == "traditional" or mode == "robot":
-        return None
+        return PlanKey(None, sd)
     if mode == "safety_distance":
-        return float(safety_distance)
-    return float(mode)
+        return PlanKey(float(safety_distance), sd)
+    return PlanKey(float(mode), sd)
 
 
-def _astar_configs(scenarios, cfg, D):
-    from jaxnav.astar import AStarConfig
-    if cfg.planner == "traditional":
-        return AStarConfig.traditional()
-    if D is not None:
-        return AStarConfig.improved(safety_distance=D)
-    from jaxnav.sim.api import improved_safety_distance
-    return [AStarConfig.improved(safety_distance=improved_safety_distance(s.grid,
-                                                                          s.robot_radius))
-            for s in scenarios]
+def _plan_all(scenarios, configs, cfg, key: PlanKey) -> PlanSet:
+    """Every scenario's global plan for ``key``, through the function ``simulate`` plans with."""
+    from jaxnav.dwa.types import DWAParams
+    from jaxnav.sim.api import global_plans
+    astar = None
+    if key.astar_d is not None:
+        from jaxnav.astar import AStarConfig
+        astar = AStarConfig.improved(safety_distance=key.astar_d)
+    params = DWAParams.default(safety_distance=key.safety_distance)
+    plans = global_plans(scenarios, cfg.planner, params, configs=configs, astar_config=astar)
+    return PlanSet.from_plans(plans)
 
 
-def _plan_all(scenarios, cfg, D) -> PlanSet:
-    from jaxnav import astar
-    grids = [s.grid for s in scenarios]
-    starts = [tuple(int(c) for c in s.grid.world_to_cell(s.start[:2])) for s in scenarios]
-    goals = [tuple(int(c) for c in s.grid.world_to_cell(s.goal)) for s in scenarios]
-    conf = _astar_configs(scenarios, cfg, D)
-    many = getattr(astar, "plan_many", None)
-    if isinstance(conf, list):  # one D per map: one query at a time
-        results = [astar.plan(g, a, b, c) for g, a, b, c in zip(grids, starts, goals, conf)]
-    elif many is not None:
-        results = list(many(grids, starts, goals, conf))
-    else:  # pragma: no cover - before plan_many landed
-        results = [astar.plan(g, a, b, conf) for g, a, b in zip(grids, starts, goals)]
-    found = np.array([bool(r.found) for r in results])
-    nodes = [np.asarray(r.key_nodes, np.float64).reshape(-1, 2) if r.found else
-             np.zeros((0, 2)) for r in results]
-    length = np.array([float(r.length) if r.found else np.nan for r in results])
-    expanded = np.array([int(r.expanded) for r in results], np.int64)
-    return PlanSet(found, nodes, length, expanded)
+#: Bumped when the plans change for the same key (older cache files are not read).
+PLAN_CACHE_VERSION = 2
 
 
-def plans_for(prepared: Prepared, cfg, D) -> PlanSet:
-    """Global plans for D, from memory, the on-disk cache (``OUT/cache/``) or planned now."""
-    key = ("plans", D)
-    if key in prepared.cache:
-        return prepared.cache[key]
+def plans_for(prepared: Prepared, cfg, key: PlanKey) -> PlanSet:
+    """Global plans for ``key`` (:func:`plan_key`), from memory, the on-disk cache
+    (``OUT/cache/``) or planned now."""
+    if not isinstance(key, PlanKey):
+        raise TypeError(f"plans_for needs a PlanKey (plan_key(cfg, safety_distance)), got "
+                        f"{key!r}")
+    ck = ("plans", key)
+    if ck in prepared.cache:
+        return prepared.cache[ck]
     data: SimData = prepared.data
     path = None
     if prepared.cache_dir is not None:
-        tag = hashlib.sha256(repr((data.scenario_key, cfg.planner, cfg.astar_safety_distance,
-                                   D)).encode()).hexdigest()[:16]
+        tag = hashlib.sha256(repr((PLAN_CACHE_VERSION, data.scenario_key, cfg.planner,
+                                   cfg.astar_safety_distance, tuple(key))).encode()
+                             ).hexdigest()[:16]
         path = Path(prepared.cache_dir) / f"plans-{tag}.npz"
         if path.is_file():
             try:
                 ps = PlanSet.from_file(path)
                 if len(ps.found) == prepared.n_scenarios:
-                    prepared.cache[key] = ps
+                    prepared.cache[ck] = ps
                     return ps
             except (OSError, ValueError, KeyError):
                 pass  # unreadable: plan again
-    ps = _plan_all(data.scenarios, cfg, D)
+    ps = _plan_all(data.scenarios, data.configs, cfg, key)
     if path is not None:
         from jaxnav.sweep.store import atomic_write_bytes
         atomic_write_bytes(path, ps.to_bytes())
-    prepared.cache[key] = ps
+    prepared.cache[ck] = ps
     return ps
 
 
@@ -307,6 +341,10 @@ def _pad_index(n: int, multiple: int) -> np.ndarray:
     return np.concatenate([np.arange(n), np.full(size - n, n - 1)]).astype(np.int64)
 
 
+#: Most episodes per call of the replanning runner (:meth:`SimEvaluator._run_replanning`).
+REPLAN_CHUNK = 64
+
+
 def _pad_key_nodes(m: int) -> int:
     return int(-(-m // 8) * 8)
 
@@ -347,22 +385,19 @@ class SimEvaluator:
         return 1 << 20
 
     def prepare(self, cfg) -> Prepared:
-        import dataclasses
-
-        from jaxnav.sim.api import get_pipeline
-        from jaxnav.sim.episode import batch_shapes, robot_config, steps_for
+        from jaxnav.sim.api import episode_configs, episode_shapes, get_pipeline
+        from jaxnav.sim.episode import steps_for
         from jaxnav.sweep.space import parameter_points
         scenarios, seeds = load_scenarios(cfg)
         base = get_pipeline(cfg.planner).dwa_config()
-        configs = [robot_config(base, s.robot) for s in scenarios]
-        k = max([base.max_obstacles] + [len(s.obstacles) for s in scenarios])
-        configs = [dataclasses.replace(c, max_obstacles=k) for c in configs]
-        shapes = batch_shapes(scenarios, [None] * len(scenarios), multiple=8)
+        configs = episode_configs(scenarios, base)
+        shapes = episode_shapes(scenarios, [None] * len(scenarios))
         max_steps = steps_for(scenarios, base.dt, multiple=50)
-        keys = [k for k in {plan_key(cfg, sd) for sd in parameter_points(cfg)["safety_distance"]}
-                if k is not None]
-        if keys:
-            d_min = min(keys)
+        ds = [k.astar_d for k in {plan_key(cfg, sd)
+                                  for sd in parameter_points(cfg)["safety_distance"]}
+              if k.astar_d is not None]
+        if ds:
+            d_min = min(ds)
             half = max(s.grid.resolution for s in scenarios) / 2
             if d_min <= half:
                 key = ("planner.astar_safety_distance"
@@ -379,57 +414,76 @@ class SimEvaluator:
                         data=SimData(scenarios, configs, shapes, max_steps, key))
 
     def preplan(self, prepared, cfg, points) -> None:
-        """Plan every distinct D of the sweep now (the Ray backend ships the plans)."""
+        """Plan every distinct :class:`PlanKey` of the sweep now (the Ray backend ships the
+        plans)."""
         keys = {plan_key(cfg, sd) for sd in points["safety_distance"]}
-        for D in sorted(keys, key=lambda x: (x is None, x)):
-            plans_for(prepared, cfg, D)
+        for key in sorted(keys, key=lambda k: (k.astar_d is None, k.astar_d or 0.0,
+                                               k.safety_distance)):
+            plans_for(prepared, cfg, key)
 
     def evaluate(self, prepared, cfg, params, scenario_id) -> dict:
         import jax
 
         from jaxnav.dwa.types import DWAParams
+        from jaxnav.sim.api import (
+            get_pipeline,
+            has_static,
+            sim_options,
+            start_clearances,
+        )
         from jaxnav.sim.episode import REASONS, SimOptions, route_nodes
-        from jaxnav.sim.scenario import static_clearance
 
         data: SimData = prepared.data
         scenario_id = np.asarray(scenario_id, np.int64)
         n = len(scenario_id)
-        ds = [plan_key(cfg, x) for x in np.asarray(params["safety_distance"])]
-        plan_of = {D: plans_for(prepared, cfg, D) for D in set(ds)}
-        found = np.array([plan_of[ds[e]].found[scenario_id[e]] for e in range(n)])
+        keys = [plan_key(cfg, x) for x in np.asarray(params["safety_distance"])]
+        plan_of = {k: plans_for(prepared, cfg, k) for k in set(keys)}
+        found = np.array([plan_of[keys[e]].found[scenario_id[e]] for e in range(n)], bool)
         out = _empty_metrics(n)
         for e in range(n):
-            ps = plan_of[ds[e]]
+            ps = plan_of[keys[e]]
             i = scenario_id[e]
             out["plan_length"][e] = ps.length[i]
             out["plan_expanded"][e] = ps.expanded[i]
             out["key_nodes"][e] = len(ps.key_nodes[i])
-            if not found[e]:
+            if not found[e]:  # not simulated, reported as simulate reports it
                 s = data.scenarios[i]
+                static, obst = start_clearances(s, data.configs[i])
                 out["reason"][e] = "no_path"
                 out["no_path"][e] = True
-                st = static_clearance(s.grid, s.start[:2]) - data.configs[i].robot_radius
-                out["min_clearance"][e] = out["min_static_clearance"][e] = st
+                out["min_static_clearance"][e] = static
+                out["min_clearance"][e] = static if obst is None else min(static, obst)
+                out["min_obstacle_clearance"][e] = np.nan if obst is None else obst
                 out["final_goal_distance"][e] = float(np.hypot(s.start[0] - s.goal[0],
                                                                s.start[1] - s.goal[1]))
-        options = SimOptions(early_exit=self.early_exit)
+        options = sim_options(cfg.planner, SimOptions(early_exit=self.early_exit))
+        replans = get_pipeline(cfg.planner).replan is not None
+        # Episodes on scenarios with a static obstacle that is not on the map replan as in
+        # simulate: they run through simulate's own runner, one call per parameter point.
+        # The rest share lanes whatever their parameters.
         groups: dict = {}
         for e in np.flatnonzero(found):
-            groups.setdefault(data.configs[scenario_id[e]], []).append(e)
+            i = scenario_id[e]
+            point = (tuple(float(params[k][e]) for k in DWAParams._fields)
+                     if replans and has_static(data.scenarios[i]) else None)
+            groups.setdefault((data.configs[i], point), []).append(e)
         n_dev = len(jax.local_devices())
-        for config, idx in groups.items():
+        for (config, point), idx in groups.items():
             idx = np.asarray(idx)
             scns = [data.scenarios[scenario_id[e]] for e in idx]
-            kns = [plan_of[ds[e]].key_nodes[scenario_id[e]] for e in idx]
-            m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-            shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
-            p_all = {k: np.asarray(params[k], np.float64)[idx] for k in DWAParams._fields}
-            if self.lanes:
-                res = self._run_recycled(config, data.max_steps, options, scns, kns, shapes,
-                                         p_all, n, n_dev)
+            kns = [plan_of[keys[e]].key_nodes[scenario_id[e]] for e in idx]
+            if point is not None:
+                res = self._run_replanning(config, cfg.planner, point, scns, kns)
             else:
-                res = self._run_fixed(config, data.max_steps, options, scns, kns, shapes,
-                                      p_all, n, n_dev)
+                m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
+                shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
+                p_all = {k: np.asarray(params[k], np.float64)[idx] for k in DWAParams._fields}
+                if self.lanes:
+                    res = self._run_recycled(config, data.max_steps, options, scns, kns,
+                                             shapes, p_all, n, n_dev)
+                else:
+                    res = self._run_fixed(config, data.max_steps, options, scns, kns, shapes,
+                                          p_all, n, n_dev)
             reason = np.asarray(res.reason)
             out["success"][idx] = res.success
             out["collision"][idx] = res.collision
@@ -444,6 +498,22 @@ class SimEvaluator:
             out["turn_angle_deg"][idx] = np.degrees(np.asarray(res.cumulative_abs_dheading,
                                                                np.float64))
         return out
+
+    def _run_replanning(self, config, planner, point, scns, kns):
+        """Episodes of one parameter point that may replan, through ``simulate``'s runner
+        (:func:`jaxnav.sim.api.run_planned`). The group is padded (repeating its last episode)
+        to a power of two, at most :data:`REPLAN_CHUNK`, so that few sizes compile."""
+        import jax
+
+        from jaxnav.dwa.types import DWAParams
+        from jaxnav.sim.api import run_planned
+        g = len(scns)
+        size = min(REPLAN_CHUNK, 1 << max(3, (g - 1).bit_length()))
+        pad = -(-g // size) * size - g
+        p = DWAParams.from_dict(dict(zip(DWAParams._fields, point)))
+        res, _ = run_planned(scns + [scns[-1]] * pad, kns + [kns[-1]] * pad, p, config,
+                             planner, chunk_size=size)
+        return jax.tree.map(lambda x: np.asarray(x)[:g], res)
 
     def _run_fixed(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
         """All episodes of the group in one vmapped call (lanes run until the longest ends)."""
