@@ -151,6 +151,7 @@ def test_split_minibatch_and_temperature_are_reproducible():
     assert temperature_at(spec, 0) == pytest.approx(0.5)
     assert temperature_at(spec, 10) == pytest.approx(0.05)
     assert temperature_at(spec, 5) == pytest.approx(math.sqrt(0.5 * 0.05))
+    assert temperature_at(spec, 11) == pytest.approx(0.05)  # the final evaluation's row
     with pytest.raises(ConfigError):
         split_scenarios(3, GradientSpec(holdout_count=3))
 

@@ -48,7 +48,9 @@ def test_valid_config_defaults():
     ("bogus", 1, "bogus"),
     ("search.space.alpah", [0.1], "search.space.alpah"),
     ("search.method", "annealing", "search.method"),
-    ("search.method", "gradient", "search.method"),
+    # gradient is a valid method; what is wrong is a space with nothing to tune (only lists,
+    # the outer search): the user fixes the space, so the error names it
+    ("search.method", "gradient", "search.space"),
     ("search.space", {}, "search.space"),
     ("search.space.alpha", [], "search.space.alpha"),
     ("search.space.alpha", {"lo": 0.5, "hi": 0.1, "num": 3}, "search.space.alpha.lo"),

@@ -164,10 +164,11 @@ def split_scenarios(n: int, spec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def temperature_at(spec, step: int) -> float:
-    """Geometric schedule: ``start`` at step 0, ``end`` at the last step."""
+    """Geometric schedule: ``start`` at step 0, ``end`` at the last step (and after it: the
+    final evaluation's log row, which trains no more)."""
     if spec.steps <= 1:
         return float(spec.temperature_start)
-    f = step / (spec.steps - 1)
+    f = min(step, spec.steps - 1) / (spec.steps - 1)
     return float(spec.temperature_start * (spec.temperature_end / spec.temperature_start) ** f)
 
 
