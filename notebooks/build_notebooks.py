@@ -247,10 +247,12 @@ sweep = {
         "alpha": {"lo": 0.01, "hi": 0.3, "log": True},
         "delta": {"lo": 0.05, "hi": 0.5, "log": True},
         "gamma": {"lo": 0.02, "hi": 0.3, "log": True},
-        "safety_distance": {"lo": 0.1, "hi": 0.5}},
-        "gradient": {"steps": 2 if QUICK else 30, "batch_size": 2 if QUICK else 8,
+        # D plans the global path (discrete): a list is an outer search, one run per D
+        "safety_distance": [0.15] if QUICK else [0.1, 0.2]},
+        "gradient": {"steps": 2 if QUICK else 20, "batch_size": 2 if QUICK else 8,
                      "eval_every": 1 if QUICK else 10, "holdout_count": 2 if QUICK else 30,
-                     "temperature": {"start": 0.5, "end": 0.05}, "patience": 0}},
+                     "learning_rate": 0.15, "temperature": {"start": 0.2, "end": 0.02},
+                     "patience": 0}},
     "objective": {"success": 1.0, "travel_time": -0.01, "collision": -1.0},
 }
 res = run_sweep(sweep, OUT / "gradient", resume=(OUT / "gradient" / "manifest.json").exists(),
@@ -282,17 +284,21 @@ for ax in axes:
     ax.grid(alpha=0.3)
 display(fig)
 plt.close(fig)'''),
-        md("## Parameter trajectories (inside their bounds)"),
+        md("## Parameter trajectories (inside their bounds), one line per D"),
         code('''\
-names = ["alpha", "delta", "gamma", "safety_distance"]
-fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
+names = ["alpha", "delta", "gamma"]
+d_values = [d.values for d in res.config.space if d.name == "safety_distance"][0]
+fig, axes = plt.subplots(1, 3, figsize=(13, 3.2))
 for ax, n in zip(axes, names):
-    ax.plot(log["step"], log[n], "-o", ms=3)
+    for o, g in log.groupby("outer_id"):
+        ax.plot(g["step"], g[n], "-o", ms=3, label=f"D = {d_values[o]:g} m")
     dim = next(d for d in res.config.space if d.name == n)
     ax.axhline(dim.lo, ls=":", color="0.5")
     ax.axhline(dim.hi, ls=":", color="0.5")
+    ax.set_yscale("log")
     ax.set_title(n)
     ax.set_xlabel("step")
+axes[0].legend(fontsize=7)
 display(fig)
 plt.close(fig)'''),
         md("## Tuned vs defaults on the held-out maps\n\nBoth parameter sets driven by the "
@@ -337,6 +343,20 @@ fig, ax = plt.subplots(figsize=(6.5, 6.5))
 plot_episode(r[i], held_scn[i], ax=ax)
 display(fig)
 plt.close(fig)'''),
+        md("## Method comparison (held-out test scenarios)\n\n"
+           "`jaxnav compare sweeps/compare_methods.toml --out out/compare` tunes grid, random "
+           "and gradient on the same training scenarios and drives each best on test scenarios "
+           "no method saw (paper defaults beside them); the table below is read from its "
+           "`comparison.csv` when that run exists (see `docs/measurements/compare_methods.md`)."),
+        code('''\
+cmp = Path(os.environ.get("JAXNAV_COMPARE_OUT", "out/compare")) / "comparison.csv"
+if cmp.is_file():
+    t = pd.read_csv(cmp)
+    display(t[["method", "success_rate", "collision_rate", "travel_time_mean",
+               "objective_mean", "objective_ci_low", "objective_ci_high", "objective_vs_ref",
+               "tuning_episodes", "tuning_episodes_vs_ref"]])
+else:
+    print(f"no {cmp}: run `jaxnav compare sweeps/compare_methods.toml --out out/compare`")'''),
         md("## The store's own figures"),
         code('''\
 for png in ["gradient_curves.png", "gradient_params.png"]:

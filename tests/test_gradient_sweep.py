@@ -34,7 +34,7 @@ def base(**over):
         "planner": {"name": "improved", "astar_safety_distance": "robot"},
         "search": {"method": "gradient",
                    "space": {"alpha": {"lo": 0.01, "hi": 0.3, "log": True},
-                             "safety_distance": {"lo": 0.1, "hi": 0.5}}},
+                             "delta": {"lo": 0.05, "hi": 0.5, "log": True}}},
         "objective": {"success": 1.0, "travel_time": -0.01, "collision": -1.0},
     }
     for path, value in over.items():
@@ -97,8 +97,9 @@ def test_gradient_config_defaults_and_keys():
     ("search.space.key_node_switch", {"lo": 0.4, "hi": 0.8}, "search.space.key_node_switch"),
     ("search.space.delta", {"lo": 0.2, "hi": 0.2}, "search.space.delta"),
     ("search.space", {"alpha": [0.05, 0.1]}, "search.space"),  # nothing to tune
-    # D tied to A*'s smoothing distance changes the global path discretely: lists only
-    ("planner.astar_safety_distance", "safety_distance", "search.space.safety_distance"),
+    # D sets the global plan's configuration-space margin (and, tied to A*'s smoothing
+    # distance, that too): it changes the path discretely, so lists only, in every A* mode
+    ("search.space.safety_distance", {"lo": 0.1, "hi": 0.5}, "search.space.safety_distance"),
 ])
 def test_bad_gradient_config_names_the_key(path, value, field):
     with pytest.raises(ConfigError) as e:
@@ -111,6 +112,15 @@ def test_gradient_table_only_with_method_gradient():
         parse_sweep_config(base(**{"search.method": "grid", "search.space": {"alpha": [0.1]},
                                    "search.gradient": {"steps": 3}}))
     assert e.value.field == "search.gradient"
+
+
+@pytest.mark.parametrize("mode", ["robot", "safety_distance", 0.4])
+def test_d_as_a_range_is_refused_in_every_astar_mode(mode):
+    with pytest.raises(ConfigError) as e:
+        parse_sweep_config(base(**{"planner.astar_safety_distance": mode,
+                                   "search.space.safety_distance": {"lo": 0.1, "hi": 0.5}}))
+    assert e.value.field == "search.space.safety_distance"
+    assert "list" in e.value.problem
 
 
 def test_tied_d_as_a_list_is_an_outer_search():
@@ -168,7 +178,6 @@ method = "gradient"
 [search.space]
 alpha = {lo = 0.01, hi = 0.3, log = true}
 delta = {lo = 0.05, hi = 0.6, log = true}
-safety_distance = {lo = 0.1, hi = 0.5}
 [search.gradient]
 steps = 4
 batch_size = 2
@@ -211,8 +220,7 @@ def test_store_layout_log_and_episode_counts(tiny):
     assert list(df.groupby("point_id")["step"].first()) == [0, 2, 4]
     assert len(df) == res.episodes == 6
     log = load_gradient_log(out)
-    assert set(LOG_COLUMNS) <= set(log.columns) and {"alpha", "delta",
-                                                     "safety_distance"} <= set(log.columns)
+    assert set(LOG_COLUMNS) <= set(log.columns) and {"alpha", "delta"} <= set(log.columns)
     assert list(log["step"]) == [0, 1, 2, 3, 4]
     assert np.all(np.isfinite(log["loss"].iloc[:4])) and np.isnan(log["loss"].iloc[4])
     assert np.all(np.isfinite(log["grad_norm"].iloc[:4]))
@@ -298,7 +306,7 @@ def test_resume_after_an_interruption_gives_the_same_run(tiny):
     for col in ("point_id", "scenario_id", "alpha", "delta", "reason", "steps", "objective"):
         assert list(a[col]) == list(b[col]), col
     la, lb = load_gradient_log(root / "ref"), load_gradient_log(out)
-    for col in ("step", "alpha", "delta", "safety_distance", "eval_point_id", "episodes_total"):
+    for col in ("step", "alpha", "delta", "eval_point_id", "episodes_total"):
         np.testing.assert_allclose(la[col], lb[col], rtol=1e-6)
     ba = json.loads((root / "ref" / "best.json").read_text())
     bb = json.loads((out / "best.json").read_text())
@@ -312,7 +320,7 @@ def test_outer_search_over_astar_d_plans_once_per_d(tiny):
     root, _, _ = tiny
     toml = (TOML.replace('astar_safety_distance = "robot"',
                          'astar_safety_distance = "safety_distance"')
-            .replace("safety_distance = {lo = 0.1, hi = 0.5}", "safety_distance = [0.3, 0.45]")
+            .replace("[search.gradient]", "safety_distance = [0.3, 0.45]\n[search.gradient]")
             .replace("steps = 4", "steps = 1").replace("eval_every = 2", "eval_every = 1"))
     cfg = root / "outer.toml"
     cfg.write_text(toml)

@@ -418,12 +418,16 @@ def _check_gradient_space(v: _Validator, space, planner: str, astar_d) -> None:
                    + "): give a list of values for an outer search, or fix it in [params]", key)
         if d.lo == d.hi:
             v.fail(f"empty range (lo = hi = {d.lo}): fix the value in [params] instead", key)
-        if (d.name == "safety_distance" and planner == "improved"
-                and astar_d == "safety_distance"):
-            v.fail("the improved A* plans with D = safety_distance here, and D changes the global "
-                   "path discretely: give a list of D values (an outer search, paths planned once "
-                   "per D), or set [planner] astar_safety_distance = \"robot\" (or metres) to tune "
-                   "only the DWA margin", key)
+        if d.name == "safety_distance":
+            # Global plans are made in the robot's configuration space with the margin
+            # safety_distance (jaxnav.sim.api.plan_margins, as jaxnav simulate plans; with
+            # astar_safety_distance = "safety_distance" also the A* smoothing distance), so D
+            # moves the global path by discrete jumps the soft episode cannot see: one D per
+            # outer point, its paths planned once, alpha/delta/gamma tuned by gradient inside.
+            v.fail("safety_distance (D) sets the global plan's configuration-space margin, "
+                   "which changes the path discretely: give a list of D values (an outer "
+                   "search, paths planned once per D, the other ranges tuned by gradient for "
+                   "each) or fix it in [params]", key)
 
 
 def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:

@@ -7,11 +7,15 @@ What a run does (:func:`run_gradient`, reached through :func:`jaxnav.sweep.run_s
    (``holdout_count``, else ``holdout_fraction`` of them).
 2. **Outer search**: every ``[search.space]`` entry given as a *list* is held fixed within a
    run and searched over outside it (the Cartesian product, last list fastest); the *ranges*
-   ``{lo, hi[, log]}`` are tuned by gradient. This is how D's discrete effect is handled: with
-   ``[planner] astar_safety_distance = "safety_distance"`` the improved A* plans with D = the
-   point's ``safety_distance``, so D may only be a list (the global paths are planned once per
-   D and cached, as for a grid sweep); with ``"robot"`` or a number A*'s D is fixed and
-   ``safety_distance`` -- then only the DWA's soft margin -- may be a range and is tuned.
+   ``{lo, hi[, log]}`` are tuned by gradient. This is how D's discrete effect is handled: the
+   global path is planned in the robot's configuration space with the margin
+   ``safety_distance`` (as ``jaxnav simulate`` plans; with ``[planner] astar_safety_distance =
+   "safety_distance"`` it is also the improved A*'s smoothing distance), so D moves the path by
+   jumps that no soft episode can see. D may therefore only be a list (or fixed in
+   ``[params]``): one outer point per D, its global paths planned once (and cached, as for a
+   grid sweep), and alpha, delta, gamma tuned by gradient for each; the best evaluation over
+   all outer points wins. Within an outer point the soft episodes and the hard evaluations use
+   the same D, so the DWA's own use of D (its soft clearance margin) is the outer value too.
 3. **Parameterisation**: a tuned field with range ``[lo, hi]`` is ``lo + (hi - lo) sigmoid(z)``
    (``log = true``: ``exp`` of that in log space), so every step stays inside the bounds and z is
    unconstrained. Start (``init``): the base value (``[params]`` or the default), moved inside
