@@ -348,10 +348,20 @@ def test_key_node_following_turns_the_corner():
     grid = Grid(occ, 0.25)
     scn = Scenario(grid=grid, start=(1.0, 1.5, 0.0), goal=(5.5, 6.0), time_limit=40.0)
     route = np.array([[5.5, 1.5], [5.5, 6.0]])
-    follow = SimOptions(controller=pursue(lambda local, goal: local))
-    out = run_one(scn, route, max_steps=400, options=follow)
+    # The paper's rule (lookahead 0, no line-of-sight skipping): the target is the key node
+    # itself, reached on the corridor's centre line.
+    follow = SimOptions(controller=pursue(lambda local, goal: local), line_of_sight=False)
+    out = run_one(scn, route, max_steps=400, options=follow, params=P._replace(
+        lookahead=jnp.float32(0.0)))
     assert out.reason == GOAL, out.reason
     assert out.min_static_clearance > 0.19  # 0.2 at the start, 0.5 m from the end wall
+    # Our default: a carrot along the route and line-of-sight advances. The carrot leads the
+    # robot round the inside of the corner (the pure-pursuit controller here has no clearance
+    # term of its own), but it still gets there without contact.
+    carrot = SimOptions(controller=pursue(lambda local, goal: local))
+    out = run_one(scn, route, max_steps=400, options=carrot)
+    assert out.reason == GOAL, out.reason
+    assert out.min_static_clearance > 0.0
     direct = SimOptions(controller=pursue(lambda local, goal: goal))
     assert run_one(scn, route, max_steps=400, options=direct).reason == COLLISION
 

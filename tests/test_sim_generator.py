@@ -49,17 +49,29 @@ def _polyline_distance(p, pts):
     return best
 
 
-def test_obstacles_meet_the_planned_path(warehouse):
-    from jaxnav.astar import AStarConfig, plan
-    for s in warehouse:
-        g = s.grid
-        cfg = AStarConfig.improved(safety_distance=0.3 + 0.5 * g.resolution)
-        res = plan(g, tuple(g.world_to_cell(s.start[:2])), tuple(g.world_to_cell(s.goal)), cfg)
-        route = np.vstack([s.start[:2], res.key_nodes, s.goal])
-        for o in s.obstacles:
+def test_obstacles_meet_the_planned_path():
+    # Crossing obstacles (linear or weaving) pass through the route; head-on ones are offset
+    # sideways by design (generator docstring) so that they reach 0.05-0.35 m into the corridor
+    # of a robot that keeps to its line -- it would touch them -- and leave room on one side.
+    from jaxnav.sim.api import global_plans
+    scenarios, labels = generate_scenarios("warehouse", 3, seed=7, size_m=(14, 14),
+                                           with_labels=True)
+    seen = set()
+    # The route the generator times the meetings on: the improved pipeline's global plan.
+    for s, what, pl in zip(scenarios, labels, global_plans(scenarios, "improved")):
+        route = np.vstack([s.start[:2], pl.key_nodes, s.goal])
+        assert len(what) == len(s.obstacles)
+        for o, motion in zip(s.obstacles, what):
+            seen.add(motion)
             times = np.arange(o.appear_at, s.time_limit, 0.05)
             d = min(_polyline_distance(o.position_at(t), route) for t in times)
-            assert d < 0.05, (s.name, o)
+            if motion in ("crossing", "weaving"):
+                assert d < 0.05, (s.name, motion, o, d)
+            else:
+                assert motion in ("head_on", "weaving_head_on"), motion
+                # its disc overlaps the corridor of a robot (radius 0.3) on the route
+                assert d < o.radius + 0.3 - 0.04, (s.name, motion, o, d)
+    assert seen & {"head_on", "weaving_head_on"} and seen & {"crossing", "weaving"}
 
 
 def test_uniform_kind_and_bad_arguments():

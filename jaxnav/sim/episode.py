@@ -481,11 +481,7 @@ def caution_speed(pose, velocity, obstacles, params: DWAParams, config: DWAConfi
     miss = _norm(rel_p + t_star[:, None] * rel_v)  # shape=(K,), m: closest approach
     reach = obstacles.radius + config.robot_radius
     moving = jnp.sum(obstacles.velocity ** 2, axis=-1) > 1e-6
-    import os
-    if os.environ.get("JAXNAV_ANYTHREAT"):
-        threat = obstacles.mask & moving
-    else:
-        threat = obstacles.mask & moving & (miss < reach + corridor_m)
+    threat = obstacles.mask & moving & (miss < reach + corridor_m)
     gap = _norm(rel_p) - reach
     v = jnp.sqrt(params.caution_speed ** 2
                  + config.a_max * jnp.maximum(gap - params.caution_gap, 0.0))
