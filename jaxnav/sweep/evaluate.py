@@ -16,6 +16,7 @@ stand-in (:class:`jaxnav.sweep.synthetic.SyntheticEvaluator`) can replace the si
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import io
@@ -292,37 +293,119 @@ def _episode_runner(config, max_steps: int, options):
 
 
 @functools.lru_cache(maxsize=16)
-def _lane_fns(config, max_steps: int, options):
-    """Jitted pieces of lane recycling: ``init`` (carries at t = 0), ``advance`` (one block of
-    ``options.block_steps`` control steps), ``finish`` (outputs), ``reset`` (new carries where a
-    mask is set). Every leaf leads with the lane axis L."""
+def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
+    """Jitted pieces of lane recycling, every leaf leading with the lane axis L:
+
+    - ``advance(params, batch, carry, fresh)``: lanes where ``fresh`` (bool ``(L,)``) start
+      their episode (``init_carry``, t = 0), then every lane runs one block of
+      ``options.block_steps`` control steps;
+    - ``finish(params, batch, carry)``: the episode outputs;
+    - ``admit(params, batch, lane, valid, new_params, new_rows)``: rows ``new_rows`` (leaves
+      ``(S, ...)``) into lanes ``lane`` (int32 ``(S,)``) where ``valid`` (bool ``(S,)``).
+
+    With ``n_dev`` > 1 local devices each function is a ``shard_map`` over them: every device
+    steps its own L / n_dev lanes with the program a single device runs for that many, and
+    ``lane`` indexes the device's own lanes (``S / n_dev`` slots per device). The lane state is
+    donated: it is updated in place, so that a block moves only the admitted rows from the
+    host, never the whole lane batch.
+    """
     import jax
     import jax.numpy as jnp
 
     from jaxnav.sim import episode as ep_mod
     finish_one = getattr(ep_mod, "finish_episode", None) or ep_mod._finish
 
-    def init(params, batch):
-        return jax.vmap(lambda p, e: ep_mod.init_carry(p, config, e))(params, batch)
+    def advance(params, batch, carry, fresh):
+        def one(p, e, c, new):
+            c = jax.tree.map(lambda a, b: jnp.where(new, a, b),
+                             ep_mod.init_carry(p, config, e), c)
 
-    def advance(params, batch, carry):
-        def one(p, e, c):
             def body(c, _):
                 c, _ = ep_mod.sim_step(p, config, e, c, max_steps, options)
                 return c, None
             return jax.lax.scan(body, c, None, length=options.block_steps)[0]
-        return jax.vmap(one)(params, batch, carry)
+        return jax.vmap(one)(params, batch, carry, fresh)
 
     def finish(params, batch, carry):
         return jax.vmap(lambda p, e, c: finish_one(p, config, e, c, options, None, None))(
             params, batch, carry)
 
-    def reset(params, batch, carry, mask):
-        fresh = init(params, batch)
-        return jax.tree.map(lambda a, b: jnp.where(
-            mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), fresh, carry)
+    def admit(params, batch, lane, valid, new_params, new_rows):
+        def put(a, b):
+            keep = valid.reshape(valid.shape + (1,) * (b.ndim - 1))
+            return a.at[lane].set(jnp.where(keep, b.astype(a.dtype), a[lane]))
+        return jax.tree.map(put, params, new_params), jax.tree.map(put, batch, new_rows)
 
-    return jax.jit(init), jax.jit(advance), jax.jit(finish), jax.jit(reset)
+    if n_dev > 1:
+        from jax.sharding import Mesh, PartitionSpec
+        mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
+        spec = PartitionSpec("lanes")
+
+        def per_device(f):
+            return jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec)
+        advance, finish, admit = (per_device(f) for f in (advance, finish, admit))
+    return (jax.jit(advance, donate_argnums=2), jax.jit(finish),
+            jax.jit(admit, donate_argnums=(0, 1)))
+
+
+def _empty_carry(config, lane_params, lane_batch):
+    """Carries of the right shapes with every lane done (on the host; nothing compiles)."""
+    import jax
+
+    from jaxnav.sim import episode as ep_mod
+    shapes = jax.eval_shape(jax.vmap(lambda p, e: ep_mod.init_carry(p, config, e)),
+                            lane_params, lane_batch)
+    carry = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+    return carry._replace(done=np.ones(carry.done.shape, bool))
+
+
+class _Rows:
+    """Episode rows (:func:`jaxnav.sim.episode.batch_scenarios`, one per episode) built ahead in a
+    background thread, ``block`` episodes at a time, at most ``ahead`` episodes ahead of use:
+    building a row (the DWA's distance field at its subdivision) costs about as much as a few
+    control steps of every lane, and overlaps with the simulation this way. Host memory holds
+    the rows in flight only, never the whole group's."""
+
+    def __init__(self, scns, kns, config, shapes, block: int, ahead: int):
+        from concurrent.futures import ThreadPoolExecutor
+        self.args = (scns, kns, config, shapes)
+        self.block = max(1, int(block))
+        self.g = len(scns)
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxnav-rows")
+        self.futures: dict = {}
+        self.ahead = max(self.block, int(ahead))
+        self.submitted = 0  # blocks submitted
+        self.cur, self.cur_b = None, -1
+
+    def _build(self, b):
+        from jaxnav.sim.episode import batch_scenarios
+        scns, kns, config, shapes = self.args
+        lo, hi = b * self.block, min((b + 1) * self.block, self.g)
+        return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes)
+
+    def take(self, lo: int, k: int):
+        """Rows of episodes ``lo .. lo + k - 1`` (NumPy leaves ``(k, ...)``); ask in order."""
+        import jax
+        parts = []
+        while k > 0:
+            b, off = divmod(lo, self.block)
+            if b != self.cur_b:
+                last = min(-(-self.g // self.block), (lo + self.ahead) // self.block + 1)
+                while self.submitted < last:
+                    self.futures[self.submitted] = self.pool.submit(self._build, self.submitted)
+                    self.submitted += 1
+                self.cur, self.cur_b = self.futures.pop(b).result(), b
+            n = min(k, self.cur.start.shape[0] - off)
+            parts.append(jax.tree.map(lambda x, off=off, n=n: np.asarray(x)[off:off + n],
+                                      self.cur))
+            lo, k = lo + n, k - n
+        return parts[0] if len(parts) == 1 else jax.tree.map(
+            lambda *xs: np.concatenate(xs), *parts)
+
+    def close(self):
+        for f in self.futures.values():
+            f.cancel()
+        self.pool.shutdown(wait=True)
 
 
 def _shard(tree):
@@ -332,14 +415,18 @@ def _shard(tree):
     if len(devs) == 1:
         return tree
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
-    mesh = Mesh(np.array(devs), ("episodes",))
-    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("episodes")))
+    mesh = Mesh(np.array(devs), ("lanes",))
+    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("lanes")))
 
 
 def _pad_index(n: int, multiple: int) -> np.ndarray:
     size = -(-n // multiple) * multiple
     return np.concatenate([np.arange(n), np.full(size - n, n - 1)]).astype(np.int64)
 
+
+#: Lanes of the recycling runner (episodes stepped together) and control steps per block.
+DEFAULT_LANES = 64
+DEFAULT_LANE_BLOCK_STEPS = 50
 
 #: Most episodes per call of the replanning runner (:meth:`SimEvaluator._run_replanning`).
 REPLAN_CHUNK = 64
@@ -365,18 +452,22 @@ class SimEvaluator:
 
     name = "jaxnav.sim"
 
-    def __init__(self, early_exit: bool = True, lanes: int | None = 64):
+    def __init__(self, early_exit: bool = True, lanes: int | None = DEFAULT_LANES,
+                 block_steps: int | None = DEFAULT_LANE_BLOCK_STEPS):
         self.early_exit = early_exit
         self.lanes = lanes  # None/0: one vmapped call per group instead of lane recycling
+        self.block_steps = block_steps  # control steps between two recycling checks
 
     def __getstate__(self):
-        return {"early_exit": self.early_exit, "lanes": self.lanes}
+        return {"early_exit": self.early_exit, "lanes": self.lanes,
+                "block_steps": self.block_steps}
 
     def __setstate__(self, state):
         self.__init__(**state)
 
     def describe(self) -> dict:
-        return {"evaluator": self.name, "early_exit": self.early_exit, "lanes": self.lanes}
+        return {"evaluator": self.name, "early_exit": self.early_exit, "lanes": self.lanes,
+                "block_steps": self.block_steps}
 
     def bytes_per_episode(self, cfg) -> int:
         """About 1 MiB: the padded map arrays of a 24 x 24 m warehouse at 0.25 m (~150 KB) plus
@@ -532,52 +623,82 @@ class SimEvaluator:
 
     def _run_recycled(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
         """Lane recycling: L lanes step in blocks of ``options.block_steps``; after each block
-        the lanes whose episode ended take the next episode of the group. Each lane's episode
+        the lanes whose episode ended take the next episodes of the group. Each lane's episode
         is computed as if alone (vmap), so the outputs equal :meth:`_run_fixed`'s, at the cost
-        of about the mean episode length instead of the longest per batch."""
+        of about the mean episode length instead of the longest per batch.
+
+        The lane state (rows, parameters, carries) stays on the device(s); per block only the
+        admitted episodes' rows go there (``admit`` slots at a time, built ahead in a thread by
+        :class:`_Rows`) and the done flags come back."""
         import jax
+        import jax.numpy as jnp
 
         from jaxnav.sim.episode import batch_scenarios
         g = len(scns)
         # the lane count depends on the call's size only (one compilation per chunk size)
-        lanes = int(-(-min(self.lanes, n) // n_dev) * n_dev)
-        host = batch_scenarios(scns, kns, config, shapes=shapes)  # numpy leaves, (g, ...)
-        init, advance, finish, reset = _lane_fns(config, max_steps, options)
+        # lanes per device depend on the call's size only (one compilation per chunk size);
+        # each device runs the program one device runs for that many lanes
+        per_dev = int(min(self.lanes, -(-n // n_dev)))
+        lanes = per_dev * n_dev
+        slots = max(1, per_dev // 8)  # admissions per device and call
+        block = self.block_steps or options.block_steps
+        opts = dataclasses.replace(options, block_steps=int(block))
+        advance, finish, admit = _lane_fns(config, max_steps, opts, n_dev)
+        # lane state: shapes from one row, values from admissions (all lanes start done)
+        row0 = batch_scenarios(scns[:1], kns[:1], config, shapes=shapes)
+        lane_batch = _shard(jax.tree.map(
+            lambda x: jnp.broadcast_to(jnp.asarray(x), (lanes,) + x.shape[1:]), row0))
+        lane_p = _shard(_params_tree({k: np.repeat(v[:1], lanes) for k, v in p_all.items()}))
+        carry = _shard(_empty_carry(config, lane_p, lane_batch))
+        del row0
         lane_ep = np.full(lanes, -1, np.int64)
-        first = np.arange(min(lanes, g))
-        lane_ep[:len(first)] = first
-        take = np.where(lane_ep >= 0, lane_ep, 0)
-        lane_batch = jax.tree.map(lambda x: np.array(x[take]), host)
-        lane_p = {k: v[take].copy() for k, v in p_all.items()}
-        nxt = len(first)
+        rows = _Rows(scns, kns, config, shapes, slots * n_dev, ahead=2 * slots * n_dev)
         results = [None] * g
-        carry = init(*_shard((_params_tree(lane_p), lane_batch)))
-        while True:
-            dev = _shard((_params_tree(lane_p), lane_batch))
-            carry = advance(*dev, carry)
-            done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
-            ended = done & (lane_ep >= 0)
-            if ended.any():
-                outs = jax.tree.map(np.asarray, finish(*dev, carry))
-                for lane in np.flatnonzero(ended):
-                    results[lane_ep[lane]] = jax.tree.map(lambda x, j=lane: x[j], outs)
-                lane_ep[ended] = -1
-            free = np.flatnonzero(lane_ep < 0)
-            if nxt < g and len(free):
-                new = free[:g - nxt]
-                eps = np.arange(nxt, nxt + len(new))
-                nxt += len(new)
-                lane_ep[new] = eps
-                for leaf, src in zip(jax.tree.leaves(lane_batch), jax.tree.leaves(host)):
-                    leaf[new] = src[eps]
-                for k, v in lane_p.items():
-                    v[new] = p_all[k][eps]
-                mask = np.zeros(lanes, bool)
-                mask[new] = True
-                dev = _shard((_params_tree(lane_p), lane_batch))
-                carry = reset(*dev, carry, *_shard((mask,)))
-            if nxt >= g and (lane_ep < 0).all():
-                break
+        nxt = 0  # next episode to admit
+        try:
+            while True:
+                fresh = np.zeros(lanes, bool)
+                while nxt < g:
+                    # up to `slots` free lanes per device, episodes in order
+                    lane_to, valid = np.zeros((n_dev, slots), np.int64), np.zeros(
+                        (n_dev, slots), bool)
+                    chosen = []
+                    for d in range(n_dev):
+                        own = np.flatnonzero(lane_ep[d * per_dev:(d + 1) * per_dev] < 0)
+                        k = int(min(len(own), slots, g - nxt - len(chosen)))
+                        busy = np.setdiff1d(np.arange(per_dev), own[:k])
+                        # unused slots point at a lane admitted nothing now (written back as is)
+                        lane_to[d] = np.concatenate([own[:k], np.full(slots - k, busy[0] if len(
+                            busy) else 0)])
+                        valid[d, :k] = True
+                        chosen += [d * per_dev + j for j in own[:k]]
+                    if not chosen:
+                        break
+                    got = rows.take(nxt, len(chosen))
+                    src = np.zeros((n_dev, slots), np.int64)
+                    src[valid] = np.arange(len(chosen))
+                    src = src.reshape(-1)
+                    new_rows = jax.tree.map(lambda x, src=src: np.asarray(x)[src], got)
+                    new_p = _params_tree(p_all, nxt + src)
+                    lane_p, lane_batch = admit(lane_p, lane_batch,
+                                               lane_to.reshape(-1).astype(np.int32),
+                                               valid.reshape(-1), new_p, new_rows)
+                    chosen = np.asarray(chosen)
+                    lane_ep[chosen] = np.arange(nxt, nxt + len(chosen))
+                    fresh[chosen] = True
+                    nxt += len(chosen)
+                if (lane_ep < 0).all():
+                    break
+                carry = advance(lane_p, lane_batch, carry, fresh)
+                done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
+                ended = done & (lane_ep >= 0)
+                if ended.any():
+                    outs = jax.tree.map(np.asarray, finish(lane_p, lane_batch, carry))
+                    for lane in np.flatnonzero(ended):
+                        results[lane_ep[lane]] = jax.tree.map(lambda x, j=lane: x[j], outs)
+                    lane_ep[ended] = -1
+        finally:
+            rows.close()
         return jax.tree.map(lambda *xs: np.stack(xs), *results)
 
 
