@@ -35,6 +35,8 @@ print("quick" if QUICK else "full", "settings; writing into", OUT)'''
 
 
 def nb(cells, name):
+    for i, c in enumerate(cells):  # stable ids: regenerating leaves unchanged cells unchanged
+        c["id"] = f"{name.split('_')[0]}-{i:02d}"
     book = new_notebook(cells=cells, metadata={
         "kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
                        "name": "python3"},
@@ -268,14 +270,16 @@ log'''),
            "trained on."),
         code('''\
 fig, axes = plt.subplots(1, 4, figsize=(16, 3.3))
-axes[0].plot(log["step"], log["loss"], "-o", ms=3)
+for o, g in log.groupby("outer_id"):  # one line per outer point (D value)
+    label = f"outer {o}"
+    axes[0].plot(g["step"], g["loss"], "-o", ms=3, label=label)
+    axes[1].semilogy(g["step"], g["grad_norm"], "-o", ms=3, label=f"{label}: applied")
+    axes[1].semilogy(g["step"], g["grad_norm_raw"], "--", label=f"{label}: median per episode")
+    ev = g[g["eval_point_id"] >= 0]
+    axes[2].plot(ev["step"], ev["holdout_objective"], "-o", label=label)
 axes[0].set_title("training loss (soft)")
-axes[1].semilogy(log["step"], log["grad_norm"], "-o", ms=3, label="applied")
-axes[1].semilogy(log["step"], log["grad_norm_raw"], "--", label="median per episode")
 axes[1].legend(fontsize=7)
 axes[1].set_title("gradient norm")
-ev = log[log["eval_point_id"] >= 0]
-axes[2].plot(ev["step"], ev["holdout_objective"], "-o", color="tab:green")
 axes[2].set_title("held-out objective (hard)")
 axes[3].semilogy(log["step"], log["temperature"], "-")
 axes[3].set_title("temperature")
