@@ -128,3 +128,30 @@ def test_chunks_give_the_same_results():
         assert a["reason"] == b["reason"] and a["steps"] == b["steps"]
         np.testing.assert_allclose(a["trajectory"], b["trajectory"], atol=1e-5)
     assert len({len(r["trajectory"]) for r in whole}) == 3
+
+
+def test_episode_shapes_pad_the_world_with_the_map():
+    from jaxnav.sim.api import episode_shapes
+    from jaxnav.sim.episode import auto_subdivide
+    a = corridor(length=14, width=4, name="a")
+    b = corridor(length=13, width=4, name="b")
+    sa, sb = episode_shapes([a], [None]), episode_shapes([b], [None])
+    assert sa["map"] == sb["map"] and sa["world"] == sb["world"]  # one compilation for both
+    k = auto_subdivide(a.grid.resolution, shape=a.grid.shape)
+    for s in (a, b):  # the world covers the map at its subdivision
+        assert sa["world"][0] >= s.grid.height * k and sa["world"][1] >= s.grid.width * k
+    assert episode_shapes([a], [None], replanning=True)["key_nodes"] == sa["key_nodes"] + 16
+
+
+def test_global_plans_is_what_simulate_follows(results):
+    from jaxnav.astar import AStarConfig
+    from jaxnav.sim.api import episode_configs, global_plans
+    scns, res = results
+    plans = global_plans(scns, "improved", configs=episode_configs(scns, SMALL))
+    for pl, r in zip(plans, res):
+        assert pl.found == (r["reason"] != "no_path")
+        np.testing.assert_allclose(np.asarray(pl.key_nodes).reshape(-1, 2),
+                                   np.asarray(r["key_nodes"]).reshape(-1, 2))
+        assert pl.metrics["plan_margin"] == r["plan_margin"]
+    with pytest.raises(ConfigError):  # only A* pipelines take another A* configuration
+        global_plans(scns[:1], "rrt-dwa", astar_config=AStarConfig.improved())

@@ -8,7 +8,11 @@ temporary folder, and reports:
   (``plan_many``), batching, JIT compilation, simulation and writing the store included;
 - ``episodes_per_s_total``: the same with scenario generation included;
 - ``peak_rss_mb``: the peak resident memory of this process (and of its finished children,
-  e.g. planning workers), from ``getrusage``.
+  e.g. planning workers), from ``getrusage``;
+- ``load_average``: the machine's load at the end (other work running beside the bench).
+
+``JAXNAV_HOST_DEVICES=2`` (or ``--devices 2`` here) splits the CPU into two JAX devices: XLA
+runs one CPU device's episode step on one core, so this is how the lanes use two cores.
 
 Quote these with the machine named (``machine`` in the result).
 """
@@ -67,16 +71,27 @@ def bench_config(count: int, seed: int = 7, chunk_episodes: int | None = None):
 
 
 def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
-                    chunk_episodes: int | None = None, out_dir=None) -> dict:
-    """Measure one sweep; returns ``{"episodes", "episodes_per_s", "peak_rss_mb", ...}``."""
+                    chunk_episodes: int | None = None, out_dir=None,
+                    devices: int | None = None, lanes: int | None = None) -> dict:
+    """Measure one sweep; returns ``{"episodes", "episodes_per_s", "peak_rss_mb", ...}``.
+
+    ``devices``: host CPU devices to split the lanes over
+    (:func:`jaxnav.sweep.runner.use_host_devices`; default ``JAXNAV_HOST_DEVICES`` or 1, what
+    ``jaxnav sweep`` uses); only before JAX has started. ``lanes``: lanes per device (default
+    :data:`jaxnav.sweep.evaluate.DEFAULT_LANES`).
+    """
+    from jaxnav.sweep.runner import use_host_devices
+    if devices is None:
+        devices = int(os.environ.get("JAXNAV_HOST_DEVICES", "1") or 1)
+    use_host_devices(devices)
     import jax
 
     from jaxnav.sweep import run_sweep
-    from jaxnav.sweep.evaluate import SimEvaluator
+    from jaxnav.sweep.evaluate import DEFAULT_LANES, SimEvaluator
 
     n = episodes or (QUICK_EPISODES if quick else BENCH_EPISODES)
     cfg = bench_config(n, chunk_episodes=chunk_episodes)
-    ev = _Timed(SimEvaluator())
+    ev = _Timed(SimEvaluator(lanes=lanes or DEFAULT_LANES))
     with tempfile.TemporaryDirectory(prefix="jaxnav-bench-sweep-") as tmp:
         out = out_dir or os.path.join(tmp, "out")
         t0 = time.perf_counter()
@@ -99,6 +114,8 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
         "no_path_rate": float(df["no_path"].mean()),
         "mean_steps": float(df["steps"].mean()),
         "devices": [str(d) for d in jax.devices()],
+        "lanes_per_device": int(ev.inner.lanes),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip()
                    + f", {os.cpu_count()} CPUs",
         "quick": bool(quick),
@@ -132,7 +149,10 @@ if __name__ == "__main__":
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--episodes", type=int, default=None)
     ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--devices", type=int, default=None, help="host CPU devices (default 1)")
+    ap.add_argument("--lanes", type=int, default=None, help="lanes per device")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    r = run_sweep_bench(a.quick, episodes=a.episodes, chunk_episodes=a.chunk)
+    r = run_sweep_bench(a.quick, episodes=a.episodes, chunk_episodes=a.chunk,
+                        devices=a.devices, lanes=a.lanes)
     print(json.dumps(r) if a.json else format_sweep_table(r))

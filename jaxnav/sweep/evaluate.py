@@ -437,15 +437,23 @@ def _pad_key_nodes(m: int) -> int:
 
 
 class SimEvaluator:
-    """Episodes through ``jaxnav.sim``'s episode scan, every (point, scenario) pair its own
-    lane of one vmapped, jitted call per chunk, sharded over the local JAX devices.
+    """Episodes exactly as ``jaxnav simulate`` runs them (rows equal its results), many at a
+    time.
 
     - Scenarios: ``generate_scenarios(kind, count, seed, **options)`` for warehouse/uniform,
-      :func:`barn_scenarios` for BARN, ``load_scenario`` for files.
-    - Global paths: per (map, D), planned once with ``plan_many`` (parallel, CPU) and cached in
+      :func:`barn_scenarios` for BARN, ``load_scenario`` for files; DWA configurations from
+      :func:`jaxnav.sim.api.episode_configs`.
+    - Global paths: :func:`jaxnav.sim.api.global_plans` (configuration-space A*, ``plan_many``
+      in parallel on the CPU) once per :class:`PlanKey` (the point's safety_distance, and the
+      A* smoothing D of ``[planner] astar_safety_distance``, see :func:`plan_key`), cached in
       memory and in ``OUT/cache/plans-*.npz`` (so a resumed sweep does not plan again).
-      D is the point's ``safety_distance`` (``[planner] astar_safety_distance``; see
-      :data:`jaxnav.sweep.config.ASTAR_D_MODES`).
+    - Episodes on scenarios with a static obstacle that is not on the map (which the improved
+      pipeline replans around) run through :func:`jaxnav.sim.api.run_planned`, simulate's own
+      runner, one call per parameter point.
+    - Every other episode takes a lane: ``lanes`` per local JAX device step together in blocks
+      of ``block_steps`` control steps (``sim_step``, vmapped); after each block the lanes whose
+      episode ended take the next ones (:meth:`_run_recycled`). Each lane's episode is computed
+      as if alone, so its row does not depend on the other episodes of the chunk.
     - An episode whose planner finds no path is not simulated: reason ``no_path``, travel time
       and path length 0, clearance at the start, as ``jaxnav.sim.simulate`` reports it.
     """
@@ -470,9 +478,10 @@ class SimEvaluator:
                 "block_steps": self.block_steps}
 
     def bytes_per_episode(self, cfg) -> int:
-        """About 1 MiB: the padded map arrays of a 24 x 24 m warehouse at 0.25 m (~150 KB) plus
-        the DWA's candidate rollouts (231 candidates x 30 steps) live during one control step,
-        and the host-side copies. Measured peak RSS stays well under this (see bench)."""
+        """1 MiB, conservatively: lanes hold their episodes' rows (the DWA world of a 24 x 24 m
+        warehouse at 5x subdivision, ~2.1 MB each) for ``lanes`` episodes at a time only; what a
+        chunk holds per episode is its outputs. Measured: 1.0 GB peak RSS for a 1 000-episode
+        chunk (docs/measurements/bench_sweep.md)."""
         return 1 << 20
 
     def prepare(self, cfg) -> Prepared:

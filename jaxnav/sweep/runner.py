@@ -26,6 +26,36 @@ from jaxnav.sweep.summary import best_point, episode_objective, summarise
 
 BACKENDS = ("local", "ray")
 MANIFEST_FORMAT = "jaxnav-sweep-manifest/1"
+_HOST_DEVICES_FLAG = "--xla_force_host_platform_device_count"
+
+
+def use_host_devices(n: int) -> int:
+    """Split this process's CPU into ``n`` JAX devices (XLA's
+    ``--xla_force_host_platform_device_count``), so that the sweep's lanes run on ``n`` cores:
+    XLA runs one CPU device's episode step on one core. Must come before JAX starts its
+    backends (call it first thing, as ``jaxnav bench sweep`` does); returns the device count
+    then in effect.
+
+    Rows agree with a one-device run in outcome and to float rounding (each device's lanes
+    compile for their own shape), not bit for bit; ``jaxnav simulate`` runs on one device.
+    """
+    import jax._src.xla_bridge as xb
+    n = int(n)
+    if n < 1:
+        raise ConfigError(f"must be >= 1, got {n}", field="devices")
+    if xb.backends_are_initialized():
+        import jax
+        have = len(jax.local_devices())
+        if n != have:
+            raise ConfigError(f"JAX already started with {have} device(s); set XLA_FLAGS="
+                              f"{_HOST_DEVICES_FLAG}={n} before it starts", field="devices")
+        return have
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split()
+             if not f.startswith(_HOST_DEVICES_FLAG)]
+    if n > 1:
+        flags.append(f"{_HOST_DEVICES_FLAG}={n}")
+    os.environ["XLA_FLAGS"] = " ".join(flags)
+    return n
 
 
 @dataclass
