@@ -202,7 +202,7 @@ class Grid:
                 f"{100 * self.density:.1f}% blocked)")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # nogil: sweep rows are built in a thread
 def _square_distance_field(blocked):
     """Distance in cells from each cell centre to the nearest blocked unit square."""
     h, w = blocked.shape
