@@ -107,6 +107,7 @@ def cmd_plan(args) -> int:
 # ---------------------------------------------------------------------------------- scen
 def cmd_scen(args) -> int:
     import numpy as np
+
     from jaxnav.astar import plan_many
     from jaxnav.maps import load_map, load_scen
     grid = load_map(args.map)

@@ -68,8 +68,7 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
         wall = time.perf_counter() - t0
         path = out / "results" / f"{planner}.jsonl"
         with open(path, "w") as fh:
-            for r in results:
-                fh.write(json.dumps(r, default=float) + "\n")
+            fh.writelines(json.dumps(r, default=float) + "\n" for r in results)
         check = verify_results(results, files)
         n = len(results)
         counts = {k: sum(r["reason"] == k for r in results) for k in REASONS}

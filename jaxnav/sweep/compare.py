@@ -44,7 +44,6 @@ fraction of the reference's.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
@@ -58,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.errors import ConfigError
 from jaxnav.sweep.config import PARAM_NAMES
 from jaxnav.sweep.summary import Z95
 
@@ -441,43 +440,11 @@ def _markdown(table, cfg, ref, wall, config_path, out) -> str:
 
 
 # ------------------------------------------------------------------------------ CLI
-def build_parser(prog: str = "python -m jaxnav.sweep.compare") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="Compare the paper's defaults, grid, "
-                                "random and gradient tuning on held-out scenarios.")
-    p.add_argument("config", help="comparison TOML (see sweeps/compare_methods.toml)")
-    p.add_argument("--out", default=None, help="results folder (default out/compare/<stem>)")
-    p.add_argument("--resume", action="store_true", help="continue interrupted sweeps")
-    p.add_argument("--only", nargs="+", default=None, metavar="ROW",
-                   help="run only these rows (and the reference)")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    return p
-
-
 def main(argv=None) -> int:
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as e:
-        return int(e.code or 0) if e.code in (0, None) else 2
-    try:
-        res = run_comparison(args.config, args.out, resume=args.resume, quiet=args.quiet,
-                             methods=args.only)
-    except JaxnavError as e:
-        print(f"jaxnav compare: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("jaxnav compare: interrupted (continue with --resume)", file=sys.stderr)
-        return 130
-    except Exception as e:
-        if os.environ.get("JAXNAV_DEBUG"):
-            raise
-        print(f"jaxnav compare: internal error: {type(e).__name__}: {e} "
-              "(set JAXNAV_DEBUG=1 for a traceback)", file=sys.stderr)
-        return 1
-    print(res.markdown)
-    print(f"jaxnav compare: {res.out_dir}/comparison.md, .csv, .json ({res.wall_s:.0f} s)",
-          file=sys.stderr)
-    return 0
+    """``python -m jaxnav.sweep.compare ...``: the same as ``jaxnav compare`` (one command-line
+    implementation, :mod:`jaxnav.cli`)."""
+    from jaxnav.cli import main as cli_main
+    return cli_main(["compare", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -370,19 +370,7 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
         raise ConfigError("exists and is not a folder", file=out)
     chash = cfg.config_hash()
     manifest_path = out / store.MANIFEST
-    old = store.read_manifest(out)
-    if old is not None:
-        if not resume:
-            raise ConfigError("already holds a sweep; pass --resume to continue it or choose "
-                              "another --out", file=manifest_path)
-        if old.get("config_hash") != chash:
-            raise ConfigError(
-                f"config changed since this sweep started (manifest "
-                f"{str(old.get('config_hash'))[:12]}, now {chash[:12]}): restore the config or "
-                "use another --out", file=manifest_path, field="config_hash")
-    elif store.finished_chunks(out):
-        raise ConfigError("holds chunk files but no manifest.json: not a sweep this driver can "
-                          "resume; choose another --out", file=out)
+    old = store.check_resume(out, chash, resume)
 
     reparam = Reparam.from_space(cfg.space)
     outers = outer_points(cfg.space)

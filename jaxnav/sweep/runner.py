@@ -193,24 +193,13 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
     manifest_path = out / store.MANIFEST
 
     # ---- decide before writing anything: a refusal leaves the folder exactly as it was
-    old = store.read_manifest(out)
+    old = store.check_resume(out, chash, resume)
     if old is not None:
-        if not resume:
-            raise ConfigError("already holds a sweep; pass --resume to continue it or choose "
-                              "another --out", file=manifest_path)
-        if old.get("config_hash") != chash:
-            raise ConfigError(
-                f"config changed since this sweep started (manifest {str(old.get('config_hash'))[:12]}"
-                f", now {chash[:12]}): restore the config or use another --out",
-                file=manifest_path, field="config_hash")
         plan = ChunkPlan.from_dict(old["chunk_plan"])
         if (plan.n_points, plan.n_scenarios) != (n_points, cfg.scenarios.n_scenarios):
             raise ConfigError("chunk plan does not match the config", file=manifest_path,
                               field="chunk_plan")
     else:
-        if store.finished_chunks(out):
-            raise ConfigError("holds chunk files but no manifest.json: not a sweep this driver "
-                              "can resume; choose another --out", file=out)
         plan = make_chunk_plan(cfg, n_points, evaluator.bytes_per_episode(cfg))
 
     done = {k for k in store.finished_chunks(out) if k < plan.n_chunks}

@@ -139,6 +139,30 @@ def read_manifest(out_dir) -> dict | None:
         raise ConfigError(f"unreadable manifest: {e}", file=p) from None
 
 
+def check_resume(out_dir, config_hash: str, resume: bool) -> dict | None:
+    """Decide, before anything is written, whether a sweep may run in ``out_dir``: the old
+    manifest (resuming the same config), None (a fresh folder), or a ``ConfigError`` naming the
+    file (a sweep already there without ``resume``, a changed config, chunks without a
+    manifest). A refusal leaves the folder exactly as it was."""
+    from jaxnav.errors import ConfigError
+    out = Path(out_dir)
+    manifest_path = out / MANIFEST
+    old = read_manifest(out)
+    if old is not None:
+        if not resume:
+            raise ConfigError("already holds a sweep; pass --resume to continue it or choose "
+                              "another --out", file=manifest_path)
+        if old.get("config_hash") != config_hash:
+            raise ConfigError(
+                f"config changed since this sweep started (manifest "
+                f"{str(old.get('config_hash'))[:12]}, now {config_hash[:12]}): restore the config "
+                "or use another --out", file=manifest_path, field="config_hash")
+    elif finished_chunks(out):
+        raise ConfigError("holds chunk files but no manifest.json: not a sweep this driver can "
+                          "resume; choose another --out", file=out)
+    return old
+
+
 def load_results(out_dir):
     """Every row of a sweep as one ``pandas.DataFrame``, sorted by ``(point_id, scenario_id)``.
 
