@@ -9,7 +9,7 @@ A sweep file (see ``sweeps/*.toml`` for commented examples)::
     [planner]
     name = "improved"                # improved | traditional
     astar_safety_distance = "safety_distance"   # A* smoothing D: the point's safety_distance,
-                                     # "robot" (radius + half a cell, as jaxnav simulate), or m
+                                     # "robot" (exactly as jaxnav simulate plans), or m
     [search]
     method = "grid"                  # grid | random | gradient
     samples = 64                     # random only
@@ -66,7 +66,9 @@ GENERATORS = ("warehouse", "uniform", "barn")
 PLANNERS = ("improved", "traditional")
 #: How the improved A*'s smoothing safety distance D is chosen (``[planner]
 #: astar_safety_distance``): "safety_distance" = the point's DWAParams.safety_distance (so sweeping
-#: it re-plans), "robot" = robot radius + half a cell (what ``jaxnav simulate`` uses), or metres.
+#: it re-plans), "robot" = exactly as ``jaxnav simulate`` plans (A*'s default D), or metres. In
+#: every mode the configuration-space margin of the global plan is the point's safety_distance,
+#: as in ``jaxnav simulate`` (jaxnav.sim.api.plan_margins), so each D value is planned once.
 ASTAR_D_MODES = ("safety_distance", "robot")
 METHODS = ("grid", "random", "gradient")
 
