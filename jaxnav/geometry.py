@@ -132,8 +132,8 @@ def _seg_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
 
 
 @numba.njit(cache=True, nogil=True)
-def _seg_box(ax, ay, bx, by, x0, y0, x1, y1):
-    """Segment-to-closed-box distance: 0 if they meet, else the min over the segment's ends to
+def segment_box_distance(ax, ay, bx, by, x0, y0, x1, y1):
+    """Segment-to-closed-box distance (numba; m, any unit): 0 if they meet, else the min over the segment's ends to
     the box and the box's corners to the segment (exact for disjoint convex sets)."""
     if _seg_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
         return 0.0
@@ -228,7 +228,7 @@ def segment_obstacle_distance(occ, res, ax, ay, bx, by, radius, squares, ring, s
             if not _is_blocked(occ, cx, cy):
                 continue
             if squares:
-                d = _seg_box(ax, ay, bx, by, cx * res, cy * res, (cx + 1) * res, (cy + 1) * res)
+                d = segment_box_distance(ax, ay, bx, by, cx * res, cy * res, (cx + 1) * res, (cy + 1) * res)
             else:
                 d = _pt_seg((cx + 0.5) * res, (cy + 0.5) * res, ax, ay, bx, by)
             if d < best:

@@ -46,6 +46,7 @@ import numba
 import numpy as np
 
 from jaxnav.errors import ConfigError, PlanningError
+from jaxnav.geometry import segment_box_distance
 
 #: Longest piece (in cells) an edge is split into for the bounding-box scan.
 _PIECE_CELLS = 4.0
@@ -165,69 +166,6 @@ def uniform_stream(state, n):
     return out
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _pt_seg(px, py, ax, ay, bx, by):
-    dx = bx - ax
-    dy = by - ay
-    den = dx * dx + dy * dy
-    t = 0.0
-    if den > 0.0:
-        t = ((px - ax) * dx + (py - ay) * dy) / den
-        t = min(max(t, 0.0), 1.0)
-    ex = ax + t * dx - px
-    ey = ay + t * dy - py
-    return math.sqrt(ex * ex + ey * ey)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _pt_box(px, py, x0, y0, x1, y1):
-    ex = max(x0 - px, 0.0, px - x1)
-    ey = max(y0 - py, 0.0, py - y1)
-    return math.sqrt(ex * ex + ey * ey)
-
-
-@numba.njit(cache=True, nogil=True)
-def _seg_meets_box(ax, ay, bx, by, x0, y0, x1, y1):
-    """Liang-Barsky: does the closed segment meet the closed box?"""
-    t0 = 0.0
-    t1 = 1.0
-    dx = bx - ax
-    dy = by - ay
-    for k in range(4):
-        if k == 0:
-            p, q = -dx, ax - x0
-        elif k == 1:
-            p, q = dx, x1 - ax
-        elif k == 2:
-            p, q = -dy, ay - y0
-        else:
-            p, q = dy, y1 - ay
-        if p == 0.0:
-            if q < 0.0:
-                return False
-        else:
-            r = q / p
-            if p < 0.0:
-                if r > t1:
-                    return False
-                t0 = max(t0, r)
-            else:
-                if r < t0:
-                    return False
-                t1 = min(t1, r)
-    return True
-
-
-@numba.njit(cache=True, nogil=True)
-def _seg_box_distance(ax, ay, bx, by, x0, y0, x1, y1):
-    """Distance between a segment and a closed box (0 when they meet)."""
-    if _seg_meets_box(ax, ay, bx, by, x0, y0, x1, y1):
-        return 0.0
-    d = min(_pt_box(ax, ay, x0, y0, x1, y1), _pt_box(bx, by, x0, y0, x1, y1))
-    d = min(d, _pt_seg(x0, y0, ax, ay, bx, by), _pt_seg(x1, y0, ax, ay, bx, by))
-    return min(d, _pt_seg(x0, y1, ax, ay, bx, by), _pt_seg(x1, y1, ax, ay, bx, by))
-
-
 @numba.njit(cache=True, nogil=True)
 def _piece_free(occ, res, ax, ay, bx, by, clearance):
     """True when segment ``[a, b]`` keeps more than ``clearance`` (m) from every blocked square
@@ -239,7 +177,7 @@ def _piece_free(occ, res, ax, ay, bx, by, clearance):
     c1y = math.floor((max(ay, by) + clearance) / res)
     for cy in range(max(c0y, 0), min(c1y, h - 1) + 1):
         for cx in range(max(c0x, 0), min(c1x, w - 1) + 1):
-            if occ[cy, cx] and _seg_box_distance(ax, ay, bx, by, cx * res, cy * res,
+            if occ[cy, cx] and segment_box_distance(ax, ay, bx, by, cx * res, cy * res,
                                                  (cx + 1) * res, (cy + 1) * res) <= clearance:
                 return False
     return True

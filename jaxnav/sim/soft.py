@@ -336,15 +336,11 @@ def _remaining_route(xy, key_index, nodes, n):
 
 
 def _current_clearance(xy, t, episode: EpisodeBatch):
-    """Exact disc clearance (m) at ``xy`` and time ``t``: static squares and present discs."""
-    from jaxnav.sim.clearance import exact_static_distance, obstacle_gaps
-    from jaxnav.sim.obstacles import obstacle_positions, obstacles_present
-    r = episode.robot_radius
-    static = exact_static_distance(xy, episode.blocked_left, episode.blocked_right,
-                                   episode.resolution) - r
-    tr = episode.tracks
-    gaps = obstacle_gaps(xy, obstacle_positions(tr, t), tr.radius, obstacles_present(tr, t))
-    return jnp.minimum(static, jnp.min(gaps, initial=jnp.inf) - r)
+    """Exact disc clearance (m) at ``xy`` and time ``t``: static squares and present discs (the
+    hard episode's own measurement)."""
+    from jaxnav.sim.episode import _clearances
+    static, obstacles = _clearances(xy, t, episode)
+    return jnp.minimum(static, obstacles)
 
 
 def soft_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max_steps: int,

@@ -51,14 +51,13 @@ import os
 import platform
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from jaxnav.errors import ConfigError
-from jaxnav.sweep.config import PARAM_NAMES
+from jaxnav.sweep.config import PARAM_NAMES, read_toml
 from jaxnav.sweep.summary import Z95
 
 FORMAT = "jaxnav-compare/1"
@@ -87,12 +86,7 @@ def _fail(problem, file, key):
 def load_compare_config(path) -> dict:
     """Read and check a comparison TOML; returns the plain dict (with ``_file``/``_dir``)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError("comparison file not found", file=path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"cannot parse TOML: {e}", file=path) from None
+    data = read_toml(path, "comparison file")
     for k in data:
         if k not in TOP_KEYS:
             _fail(f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})", path, k)

@@ -245,17 +245,24 @@ def _file_entry(path: str) -> dict:
 
 
 # ------------------------------------------------------------------------------ loading
-def load_sweep_config(path) -> SweepConfig:
-    """Read and validate a sweep TOML. Relative paths in it are relative to its folder."""
+def read_toml(path, what: str = "file") -> dict:
+    """The table in a TOML file; a missing, unreadable or malformed file is a ``ConfigError``
+    naming it (``what`` says what it should have been, e.g. ``"sweep file"``)."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError("sweep file not found", file=path)
+        raise ConfigError(f"{what} not found", file=path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"cannot parse TOML: {e}", file=path) from None
     except UnicodeDecodeError:
         raise ConfigError("not a UTF-8 text file", file=path) from None
+
+
+def load_sweep_config(path) -> SweepConfig:
+    """Read and validate a sweep TOML. Relative paths in it are relative to its folder."""
+    path = Path(path)
+    data = read_toml(path, "sweep file")
     return parse_sweep_config(data, file=path, base_dir=path.parent)
 
 
