@@ -41,6 +41,10 @@ CONFIGS = {
     # The paper's sigma for the clearance term too, no dwell check, no obstacle margin.
     "paper_sigma": DWAConfig.improved(normalisation="sum", dwell_horizon=0.0, obstacle_margin=0.0,
                                       n_v=7, n_omega=9),
+    # DWB-style rollouts: each candidate's change of speed and turn rate repeated every period.
+    "ramp": DWAConfig.improved(rollout="ramp"),
+    "ramp_v": DWAConfig.improved(rollout="ramp_v", n_v=7, n_omega=9),
+    "ramp_omega": DWAConfig.improved(rollout="ramp_omega", n_v=7, n_omega=9),
 }
 
 
@@ -69,6 +73,25 @@ def ref_rollout(pose, v, w, t):
         x = x0 + v / w * (np.sin(th) - np.sin(th0))
         y = y0 - v / w * (np.cos(th) - np.cos(th0))
     return x, y, th
+
+
+def ref_ramp_rollout(pose, vel, v, w, cfg):
+    """The ``"ramp"`` rollout integrated period by period with the textbook arcs (float64): in
+    period m the robot drives at ``clip(v0 + m (v - v0))`` and turns at ``clip(w0 + m (w -
+    w0))``. Returns x, y, theta at the end of each period and the last period's speed."""
+    x, y, th = (float(a) for a in pose)
+    xs, ys, ths = [], [], []
+    dv = v - vel[0] if cfg.rollout in ("ramp", "ramp_v") else 0.0
+    dw = w - vel[1] if cfg.rollout in ("ramp", "ramp_omega") else 0.0
+    vm = v
+    for m in range(1, cfg.horizon + 1):
+        vm = min(max(v + (m - 1) * dv, cfg.v_min), cfg.v_max)
+        wm = min(max(w + (m - 1) * dw, -cfg.omega_max), cfg.omega_max)
+        x, y, th = ref_rollout((x, y, th), vm, wm, np.array(cfg.dt))
+        xs.append(float(x))
+        ys.append(float(y))
+        ths.append(float(th))
+    return np.array(xs), np.array(ys), np.array(ths), vm
 
 
 def ref_static(x, y, df, res):
@@ -154,7 +177,10 @@ def ref_step(params: dict, cfg: DWAConfig, case: dict, speed_limit=None) -> dict
     rows = []
     for v in vs:
         for w in ws:
-            x, y, th = ref_rollout(pose, v, w, t)
+            if cfg.rollout != "constant":
+                x, y, th, v_end = ref_ramp_rollout(pose, vel, v, w, cfg)
+            else:
+                (x, y, th), v_end = ref_rollout(pose, v, w, t), v
             c_s = ref_static(x, y, df, res) - r
             c_o = ref_obstacle(x, y, t, cfg, obs) - om - r
             if cfg.dwell_horizon > 0:
@@ -174,10 +200,10 @@ def ref_step(params: dict, cfg: DWAConfig, case: dict, speed_limit=None) -> dict
                 heading = 1 - abs(wrap(bearing - th[-1])) / np.pi
             c = min(c_s.min(), c_o.min())
             if speed_limit is None:
-                velocity = (v - cfg.v_min) / span
+                velocity = (v_end - cfg.v_min) / span
             else:
                 vr = min(max(speed_limit, cfg.v_min), cfg.v_max)
-                velocity = min(max((vr - cfg.v_min - abs(v - vr)) / span, 0.0), 1.0)
+                velocity = min(max((vr - cfg.v_min - abs(v_end - vr)) / span, 0.0), 1.0)
             rows.append((v, w, admissible, heading, ref_dist(c, params, cfg), velocity, c,
                          static_ok))
     a = np.array(rows, dtype=np.float64)
@@ -319,11 +345,13 @@ def assert_same_choice(out, ref, ref_scores_tol=1e-6):
 
 
 # ============================================================================ tests
-@pytest.mark.parametrize("variant", ["improved", "traditional", "reverse", "paper_sigma"])
+@pytest.mark.parametrize("variant", ["improved", "traditional", "reverse", "paper_sigma", "ramp",
+                                     "ramp_v", "ramp_omega"])
 def test_matches_numpy_reference(variant):
     cfg = CONFIGS[variant]
     rng = np.random.default_rng({"improved": 1, "traditional": 2, "reverse": 3,
-                                 "paper_sigma": 4}[variant])
+                                 "paper_sigma": 4, "ramp": 5, "ramp_v": 6,
+                                 "ramp_omega": 7}[variant])
     n_same = n_recover = 0
     n = 30
     for trial in range(n):
@@ -579,8 +607,9 @@ def test_score_gradients_wrt_params_are_finite():
             assert np.isfinite(float(leaf)), name
 
 
-def test_speed_limit_folds_the_velocity_term_like_the_reference():
-    cfg = CONFIGS["improved"]
+@pytest.mark.parametrize("variant", ["improved", "ramp"])
+def test_speed_limit_folds_the_velocity_term_like_the_reference(variant):
+    cfg = CONFIGS[variant]
     rng = np.random.default_rng(31)
     for _ in range(8):
         case = random_case(rng, cfg)

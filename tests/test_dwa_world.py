@@ -106,7 +106,7 @@ def test_density_scaling_is_decreasing_and_switchable():
 @pytest.mark.parametrize("field,value", [
     ("dt", float("nan")), ("a_max", -0.2), ("v_max", 0.0), ("n_v", 0), ("horizon", 2.5),
     ("omega_max", float("inf")), ("robot_radius", -0.1), ("density_reference", 1.5),
-    ("sensor_range", "far"),
+    ("sensor_range", "far"), ("rollout", "accelerating"), ("normalisation", "max"),
 ])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ConfigError) as e:

@@ -69,8 +69,9 @@ def _world_and_obstacles():
     return world, obs
 
 
-def test_soft_step_is_the_dwa_step_at_low_temperature():
-    cfg = DWAConfig.improved(n_v=5, n_omega=7, max_obstacles=2)
+@pytest.mark.parametrize("rollout", ["constant", "ramp"])
+def test_soft_step_is_the_dwa_step_at_low_temperature(rollout):
+    cfg = DWAConfig.improved(n_v=5, n_omega=7, max_obstacles=2, rollout=rollout)
     world, obs = _world_and_obstacles()
     rng = np.random.default_rng(3)
     hard = jax.jit(dwa_step, static_argnums=1)
@@ -89,6 +90,11 @@ def test_soft_step_is_the_dwa_step_at_low_temperature():
         np.testing.assert_allclose(np.asarray(s.control), np.asarray(h.control), atol=1e-5)
         checked += int(h.n_admissible) > 0
     assert checked >= 6
+    # Derivatives through the rollouts (with respect to the pose and the weights) are finite.
+    g = jax.grad(lambda p, a: jnp.sum(soft_dwa_step(
+        P._replace(alpha=a), cfg, RobotState(p, vel), goal, goal, world, obs, jnp.float32(0.3),
+        "full").control), argnums=(0, 1))(pose, P.alpha)
+    assert all(np.isfinite(np.asarray(x)).all() for x in g)
 
 
 # ------------------------------------------------------------------------------ episodes

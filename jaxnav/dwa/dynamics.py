@@ -22,6 +22,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 #: Below this |u| (rad) sinc uses its series 1 - u^2/6 + u^4/120: float32 sin(u)/u loses no
 #: accuracy above it, and the series' truncation error (u^6/5040) is far below float32 eps below it.
@@ -112,3 +113,40 @@ def integrate(pose: jax.Array, v: jax.Array, omega: jax.Array,
     integration of the chosen controls (the same arcs the DWA scored).
     """
     return rollout(pose, v, omega, dt, 1)[0]
+
+
+def ramp_chords(theta: jax.Array, first_rate: jax.Array, d_rate: jax.Array, omega_max: float,
+                dt: float, steps: int) -> tuple[jax.Array, jax.Array]:
+    """Unit-speed displacements of turn-rate *ramps*, summed two ways, and their headings.
+
+    Ramp ``j`` turns at ``first_rate[j]`` (rad/s, shape=(J,)) in the first period and changes
+    that by ``d_rate[j]`` (rad/s, shape=(J,)) every period after, clipped to ``[-omega_max,
+    omega_max]``: during period ``m = 1..steps`` it turns at ``w_jm = clip(first_rate_j + (m -
+    1) d_rate_j)``, exactly (an arc per period, as :func:`integrate` moves the robot). With
+    ``u_jm`` the unit-speed displacement of period ``m`` (m per m/s), the position after ``k``
+    periods at per-period speeds ``v_m`` is ``xy + sum_{m <= k} v_m u_jm``; for speeds linear in
+    ``m`` (``v_m = a + b m``) that is ``a S0 + b S1`` with the prefix sums
+
+        S0_jk = sum_{m <= k} u_jm,     S1_jk = sum_{m <= k} m u_jm,
+
+    which is what lets the DWA keep its rollouts separable in (speed, turn rate).
+
+    Returns ``(sums, theta)``: ``sums`` shape=(4, J, steps), ``(S0x, S0y, S1x, S1y)``; ``theta``
+    shape=(J, steps), rad (unwrapped): the heading at the end of each period.
+    """
+    first_rate = jnp.asarray(first_rate, jnp.float32)
+    d_rate = jnp.asarray(d_rate, jnp.float32)
+    m = jnp.asarray(np.arange(1, steps + 1, dtype=np.float32))[None, :]  # shape=(1, T)
+    rate = jnp.clip(first_rate[:, None] + d_rate[:, None] * (m - 1.0), -omega_max,
+                    omega_max)  # shape=(J, T)
+    turn = rate * dt  # rad turned in each period
+    theta_end = theta + jnp.cumsum(turn, axis=-1)  # shape=(J, T)
+    half = 0.5 * turn
+    mid = theta_end - half  # heading at the middle of each period
+    k = dt * sinc(half)  # chord length per unit speed
+    ux, uy = k * jnp.cos(mid), k * jnp.sin(mid)  # shape=(J, T)
+    # Prefix sums as one product with a constant triangle (materialised once, like a barrier).
+    tri = np.triu(np.ones((steps, steps), np.float32))  # tri[m, k] = 1 for m <= k
+    u = jnp.concatenate([ux, uy, ux * m, uy * m])  # shape=(4J, T)
+    sums = jnp.dot(u, jnp.asarray(tri), precision=jax.lax.Precision.HIGHEST)
+    return sums.reshape(4, -1, steps), theta_end

@@ -62,7 +62,9 @@ admissible iff
   simulator passes :func:`approach_speed` to the improved DWA: slow down before a key node where
   the route turns, since at 20 deg/s a robot at 1 m/s turns on a 2.9 m radius), the term is
   folded there: ``velocity = (v_ref - v_min - |v - v_ref|) / (v_max - v_min)``, the paper's values
-  below ``v_ref`` and falling at the same slope above it.
+  below ``v_ref`` and falling at the same slope above it. ``v`` is the speed of the rollout's
+  last period: the candidate's own speed for ``config.rollout = "constant"`` (the paper), where a
+  speed ramp ends for ``"ramp"`` / ``"ramp_v"`` (:func:`candidate_paths`).
 
 **Normalisation** (the paper's sigma, the clearance sum floored): heading and velocity are
 divided by their sums over the admissible candidates, dist by ``max(sum, clearance_floor *
@@ -96,7 +98,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.dwa.dynamics import chord_xy, wrap_angle
+from jaxnav.dwa.dynamics import chord_xy, ramp_chords, wrap_angle
 from jaxnav.dwa.types import DWAConfig, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import window_axes
 
@@ -423,6 +425,79 @@ def relaxed_margin(here: jax.Array, hard_margin: float) -> jax.Array:
     return jnp.minimum(h, jnp.maximum(here - MARGIN_SLACK, jnp.minimum(here, 0.5 * h)))
 
 
+class CandidatePaths(NamedTuple):
+    """The rollouts of one step's window candidates (:func:`candidate_paths`)."""
+
+    vs: jax.Array  # shape=(nv,), m/s: the sampled first-period speeds
+    ws: jax.Array  # shape=(nw,), rad/s: the sampled first-period turn rates
+    px: jax.Array  # shape=(nv, nw, T), m: x at t = dt..T dt
+    py: jax.Array  # shape=(nv, nw, T), m
+    theta: jax.Array  # shape=(nw, T), rad (unwrapped): heading, the same for every speed
+    v_end: jax.Array  # shape=(nv,), m/s: the speed of the rollout's last period
+
+
+def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
+    """Roll out the window candidates (``config.rollout``, see :class:`DWAConfig`).
+
+    ``"constant"`` (the classic DWA): candidate ``(v_i, w_j)`` is held over the horizon, in
+    closed form, ``xy + v_i * chord(w_j, t)``. ``"ramp"`` (as nav2's DWB generator accelerates
+    towards its samples, here with the window's own accelerations): candidate ``(v_i, w_j)`` is
+    the first period of a ramp that keeps changing the speed by ``v_i - v`` and the turn rate by
+    ``w_j - w`` every period, clipped to the limits, so that a robot at rest sees where
+    accelerating takes it and a fast one sees itself stop; ``"ramp_v"`` ramps the speed only
+    (turn rate held), ``"ramp_omega"`` the turn rate only (speed held). Each period is an exact
+    arc; a ramp's speeds are linear in the period index until they reach a limit, so positions
+    stay separable (:func:`jaxnav.dwa.dynamics.ramp_chords`). The first period is the candidate
+    itself in every mode, so the window, the controls and the choice keep their meaning; Fox's
+    braking rule of admissibility is applied to the first period's speed and the samples' time
+    index as for ``"constant"`` (the robot can brake from the first period's speed before the
+    first sample inside the margin, counted at that speed: for an accelerating ramp, which gets
+    there sooner, that is the stricter count).
+    """
+    pose = jnp.asarray(state.pose, jnp.float32)
+    nv, nw, steps, dt = config.n_v, config.n_omega, config.horizon, config.dt
+    vs, ws = window_axes(state.velocity, config)  # shape=(nv,), (nw,)
+    if config.rollout == "constant":
+        times = sample_times(dt, steps)
+        # The barrier keeps XLA from re-deriving the trigonometry inside the per-point loop.
+        chord = jax.lax.optimization_barrier(jnp.stack(chord_xy(pose[2], ws, times)))
+        v3 = vs[:, None, None]
+        px = pose[0] + v3 * chord[0][None]  # shape=(nv, nw, T), m
+        py = pose[1] + v3 * chord[1][None]
+        theta = pose[2] + ws[:, None] * times[None, :]
+        return CandidatePaths(vs, ws, px, py, theta, vs)
+    v0 = jnp.asarray(state.velocity[0], jnp.float32)
+    w0 = jnp.asarray(state.velocity[1], jnp.float32)
+    ramp_v = config.rollout in ("ramp", "ramp_v")
+    ramp_w = config.rollout in ("ramp", "ramp_omega")
+    sums, theta = ramp_chords(pose[2], ws, ws - w0 if ramp_w else jnp.zeros_like(ws),
+                              config.omega_max, dt, steps)
+    m = np.arange(1, steps + 1, dtype=np.float32)
+    dv = vs - v0 if ramp_v else jnp.zeros_like(vs)  # shape=(nv,): speed change per period
+    base = vs - dv  # speed of period m is base + m dv
+    linear = base[:, None] + dv[:, None] * jnp.asarray(m[None, :])  # shape=(nv, T)
+    v_lim = jnp.where(dv > 0, config.v_max, config.v_min)  # the limit a ramp runs into
+    # Periods before the speed reaches its limit (a prefix: linear is monotone in m).
+    free = (linear >= config.v_min) & (linear <= config.v_max)
+    m_free = jnp.sum(free.astype(jnp.int32), axis=-1)  # shape=(nv,), 0..T
+    # Speed v_m = base + m dv for m <= m_free, v_lim after: position = xy + v_lim S0_k +
+    # ((base - v_lim) S0_k + dv S1_k if k <= m_free else the same at k = m_free).
+    padded = jnp.concatenate([jnp.zeros((4, nw, 1), jnp.float32), sums], axis=-1)
+    at_lim = jnp.take(padded, m_free, axis=-1)  # shape=(4, nw, nv): sums at k = m_free
+    c0 = (base - v_lim)[:, None, None]
+    d3 = dv[:, None, None]
+    vl = v_lim[:, None, None]
+    before = jnp.asarray(m[None, None, :]) <= m_free[:, None, None]  # shape=(nv, 1, T)
+    frozen_x = c0[..., 0] * at_lim[0].T + d3[..., 0] * at_lim[2].T  # shape=(nv, nw)
+    frozen_y = c0[..., 0] * at_lim[1].T + d3[..., 0] * at_lim[3].T
+    px = pose[0] + vl * sums[0][None] + jnp.where(before, c0 * sums[0][None] + d3 * sums[2][None],
+                                                  frozen_x[..., None])
+    py = pose[1] + vl * sums[1][None] + jnp.where(before, c0 * sums[1][None] + d3 * sums[3][None],
+                                                  frozen_y[..., None])
+    v_end = jnp.clip(linear[:, -1], config.v_min, config.v_max)
+    return CandidatePaths(vs, ws, px, py, theta, v_end)
+
+
 def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
                        world: StaticWorld, obstacles: Obstacles,
                        speed_limit: jax.Array | None = None) -> CandidateGeometry:
@@ -432,20 +507,16 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     (:func:`velocity_term`; None = ``v_max``, the paper's term), e.g.
     :func:`jaxnav.sim.episode.approach_speed`.
 
-    The rollout is closed-form and separable: positions are ``xy + v_i * chord(omega_j, t)``, so the
+    The rollouts (:func:`candidate_paths`) are separable in (speed, turn rate), so the
     trigonometry costs ``n_omega * T`` evaluations and each of the ``n_v * n_omega * T`` points
-    costs one multiply-add per axis, one distance-field gather and ``K`` disc distances.
+    costs one (``"constant"``) or three (ramps) multiply-adds per axis, one distance-field gather
+    and ``K`` disc distances.
     """
     pose = jnp.asarray(state.pose, jnp.float32)
     nv, nw, steps, dt = config.n_v, config.n_omega, config.horizon, config.dt
-    vs, ws = window_axes(state.velocity, config)  # shape=(nv,), (nw,)
     times = sample_times(dt, steps)  # shape=(T,), s
-    # The barrier keeps XLA from re-deriving the trigonometry inside the per-point loop.
-    chord = jax.lax.optimization_barrier(jnp.stack(chord_xy(pose[2], ws, times)))  # (2, nw, T)
-    chx, chy = chord[0], chord[1]  # shape=(nw, T) each, m per m/s, contiguous in T
-    v3 = vs[:, None, None]
-    px = pose[0] + v3 * chx[None]  # shape=(nv, nw, T), m
-    py = pose[1] + v3 * chy[None]
+    paths = candidate_paths(config, state)
+    vs, ws, px, py, theta = paths.vs, paths.ws, paths.px, paths.py, paths.theta
     r = config.robot_radius
     c_s = static_clearance(px, py, world) - r  # shape=(nv, nw, T), m
     c_o = obstacle_clearance(px, py, times, obstacles, config.predict_obstacles) \
@@ -490,10 +561,11 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     contact_distance = jnp.where(hit, jnp.abs(v) * clear_steps * dt, jnp.inf)
     can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * jnp.abs(v) * clear_steps * dt, True)
     first_clear = clear_steps > 0  # the first sample (t = dt) keeps the static margin
+    # The velocity term's speed: the rollout's last period's (the candidate's own when held).
+    v_end = v if config.rollout == "constant" else jnp.repeat(paths.v_end, nw)
     static_ok = can_brake & first_clear
     admissible = static_ok & (min_o >= m_o)
 
-    theta = pose[2] + ws[:, None] * times[None, :]  # shape=(nw, T), rad (unwrapped)
     end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
     end_theta = jnp.broadcast_to(theta[None, :, -1], (nv, nw))
     heading = heading_term(end_xy, end_theta, target).reshape(n)
@@ -507,7 +579,8 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
                              static_clearance=min_s, obstacle_clearance=min_o,
                              static_admissible=static_ok,
                              admissible=admissible, heading=heading,
-                             velocity=velocity_term(v, config, speed_limit), density=density)
+                             velocity=velocity_term(v_end, config, speed_limit),
+                             density=density)
 
 
 def combine_scores(params: DWAParams, config: DWAConfig,

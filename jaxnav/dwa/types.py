@@ -18,6 +18,8 @@ from jaxnav.errors import ConfigError
 
 #: How the clearance term may be normalised (``DWAConfig.normalisation``).
 NORMALISATIONS = ("range", "sum")
+#: How candidates are rolled out over the horizon (``DWAConfig.rollout``).
+ROLLOUTS = ("constant", "ramp", "ramp_v", "ramp_omega")
 
 #: :meth:`DWAParams.default` values (plain floats).
 _DEFAULTS = dict(alpha=0.05, delta=0.2, gamma=0.1, safety_distance=0.15, density_factor=1.0,
@@ -158,6 +160,12 @@ class DWAConfig:
     # spread, at least DWAParams.clearance_range; our default) or "sum" (by its sum, the paper's
     # sigma as for the other two terms). See jaxnav.dwa.scoring.
     normalisation: str = "range"
+    # How each window candidate is rolled out over the horizon: "constant" (held, the classic
+    # DWA), "ramp" (its change of speed and turn rate repeated every period, clipped to the
+    # limits), "ramp_v" / "ramp_omega" (only the speed's / only the turn rate's); see
+    # jaxnav.dwa.scoring.candidate_paths. The velocity term scores the speed of the rollout's
+    # last period (= the candidate's own speed without a speed ramp).
+    rollout: str = "constant"
     # Recovery (no admissible candidate): turn in place toward the target when the bearing error
     # exceeds this (rad), otherwise wait / evade (see jaxnav.dwa.step).
     recovery_turn_error: float = math.radians(10.0)
@@ -170,9 +178,12 @@ class DWAConfig:
         if self.normalisation not in NORMALISATIONS:
             raise ConfigError(f"must be one of {list(NORMALISATIONS)}, got "
                               f"{self.normalisation!r}", field="normalisation")
+        if self.rollout not in ROLLOUTS:
+            raise ConfigError(f"must be one of {list(ROLLOUTS)}, got {self.rollout!r}",
+                              field="rollout")
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or f.name == "normalisation":
+            if isinstance(v, bool) or f.name in ("normalisation", "rollout"):
                 continue
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"must be a finite number, got {v!r}", field=f.name)

@@ -203,27 +203,23 @@ def _geometry_for_gradients(config: DWAConfig, state: RobotState, target: jax.Ar
     pieces with plain reductions so that reverse mode can go through them (the DWA's fused
     variadic reduce has no derivative rule). Same formulas, so the values agree; only their
     derivatives are used (see :func:`soft_dwa_step`)."""
-    from jaxnav.dwa.dynamics import chord_xy
-    from jaxnav.dwa.scoring import clearance_at, heading_term, sample_times, velocity_term
-    from jaxnav.dwa.window import window_axes
-    pose = jnp.asarray(state.pose, jnp.float32)
+    from jaxnav.dwa.scoring import (candidate_paths, clearance_at, heading_term, sample_times,
+                                    velocity_term)
     nv, nw, steps, dt = config.n_v, config.n_omega, config.horizon, config.dt
-    vs, ws = window_axes(state.velocity, config)  # shape=(nv,), (nw,)
     times = sample_times(dt, steps)  # shape=(T,), s
-    chx, chy = chord_xy(pose[2], ws, times)  # shape=(nw, T) each
-    v3 = vs[:, None, None]
-    px = pose[0] + v3 * chx[None]  # shape=(nv, nw, T), m
-    py = pose[1] + v3 * chy[None]
+    paths = candidate_paths(config, state)
+    vs, ws, px, py = paths.vs, paths.ws, paths.px, paths.py  # px, py: shape=(nv, nw, T), m
     n = nv * nw
     controls = jnp.stack([jnp.broadcast_to(vs[:, None], (nv, nw)),
                           jnp.broadcast_to(ws[None, :], (nv, nw))], axis=-1).reshape(n, 2)
     end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
-    end_theta = jnp.broadcast_to((pose[2] + ws * times[-1])[None, :], (nv, nw))
+    end_theta = jnp.broadcast_to(paths.theta[None, :, -1], (nv, nw))
     heading = heading_term(end_xy, end_theta, target).reshape(n)
+    v_end = jnp.repeat(paths.v_end, nw)
     if speed_limit is None:
-        velocity = velocity_term(controls[:, 0], config)
+        velocity = velocity_term(v_end, config)
     else:
-        velocity = velocity_term(controls[:, 0], config, speed_limit)
+        velocity = velocity_term(v_end, config, speed_limit)
     clearance = None
     if with_clearance:
         c = clearance_at(px, py, times, config, world, obstacles)  # shape=(nv, nw, T), m
