@@ -165,8 +165,7 @@ class Grid:
     @functools.cached_property
     def integral_image(self) -> np.ndarray:
         """Summed-area table of blocked cells, ``(H+1, W+1)`` int64: ``S[y, x]`` counts rows < y, cols < x."""
-        s = np.zeros((self.height + 1, self.width + 1), dtype=np.int64)
-        np.cumsum(np.cumsum(self.occupancy, axis=0, dtype=np.int64), axis=1, out=s[1:, 1:])
+        s = _integral_image(self.occupancy)
         s.setflags(write=False)
         return s
 
@@ -202,6 +201,19 @@ class Grid:
                 f"{100 * self.density:.1f}% blocked)")
 
 
+@numba.njit(cache=True, nogil=True)
+def _integral_image(occ):
+    """Summed-area table of ``occ`` (H, W) bool: (H+1, W+1) int64, one pass."""
+    h, w = occ.shape
+    s = np.zeros((h + 1, w + 1), dtype=np.int64)
+    for y in range(h):
+        run = 0
+        for x in range(w):
+            run += occ[y, x]
+            s[y + 1, x + 1] = s[y, x + 1] + run
+    return s
+
+
 @numba.njit(cache=True, nogil=True)  # nogil: sweep rows are built in a thread
 def _square_distance_field(blocked):
     """Distance in cells from each cell centre to the nearest blocked unit square."""
@@ -226,25 +238,47 @@ def _square_distance_field(blocked):
         for x in range(w):
             d = gx[y, x]
             gx[y, x] = max(d - 0.5, 0.0) if d < big else big
-    # Column pass: min over rows y' of gx[y', x]^2 + g(|y'-y|)^2, searching outwards and stopping
-    # once the row offset alone exceeds the best found.
-    out = np.empty((h, w), dtype=np.float64)
+    # Column pass: min over rows y' of gx[y', x]^2 + g(|y' - y|)^2 with g(0) = 0 and g(k) =
+    # |k| - 1/2 otherwise. For y' < y that is ((y - 1/2) - y')^2, for y' > y (y' - (y + 1/2))^2:
+    # the lower envelope of the parabolas f(y') + (t - y')^2 (Felzenszwalb & Huttenlocher),
+    # evaluated at the half-integers t = y -+ 1/2, gives them (it also offers each site at a cost
+    # above its true one for the wrong side, which never wins the minimum), and y' = y adds
+    # f(y). O(h) per column.
+    out = np.empty((w, h), dtype=np.float64)  # transposed: each column contiguous
+    gt = gx.T.copy()
+    f = np.empty(h, dtype=np.float64)
+    v = np.empty(h, dtype=np.int64)
+    z = np.empty(h + 1, dtype=np.float64)
+    half = np.empty(h + 1, dtype=np.float64)  # half[i] = envelope at t = i - 1/2
     for x in range(w):
         for y in range(h):
-            best = gx[y, x] * gx[y, x]
-            k = 1
-            while True:
-                gy = k - 0.5
-                if gy * gy >= best or (y - k < 0 and y + k >= h):
+            f[y] = gt[x, y] * gt[x, y]
+        k = 0
+        v[0] = 0
+        z[0] = -np.inf
+        z[1] = np.inf
+        for q in range(1, h):
+            while True:  # z[0] = -inf ends the loop at k = 0 at the latest
+                p = v[k]
+                sct = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * (q - p))
+                if sct > z[k]:
                     break
-                if y - k >= 0:
-                    v = gx[y - k, x] * gx[y - k, x] + gy * gy
-                    if v < best:
-                        best = v
-                if y + k < h:
-                    v = gx[y + k, x] * gx[y + k, x] + gy * gy
-                    if v < best:
-                        best = v
+                k -= 1
+            k += 1
+            v[k] = q
+            z[k] = sct
+            z[k + 1] = np.inf
+        k = 0
+        for i in range(h + 1):
+            t = i - 0.5
+            while z[k + 1] < t:
                 k += 1
-            out[y, x] = math.sqrt(best)
-    return out
+            p = v[k]
+            best = (t - p) * (t - p) + f[p]
+            if k + 1 <= h - 1 and z[k + 1] < np.inf:  # a neighbour within rounding of the cut
+                p2 = v[k + 1]
+                best = min(best, (t - p2) * (t - p2) + f[p2])
+            half[i] = best
+        for y in range(h):
+            out[x, y] = math.sqrt(min(f[y], half[y], half[y + 1]))
+    return out.T.copy()

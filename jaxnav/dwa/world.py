@@ -50,6 +50,11 @@ def static_world_from_grid(grid: Grid, pad_to: tuple[int, int] | None = None, *,
         padded map, so distances to padded cells count), occupancy (H, W) bool, integral_image
         (H+1, W+1) float32, resolution () float32 m.
     """
+    return jax.tree.map(jnp.asarray, static_world_arrays(grid, pad_to, subdivide=subdivide))
+
+
+def _world_grid(grid: Grid, pad_to, subdivide: int) -> Grid:
+    """The padded, subdivided grid the world is built from (see static_world_from_grid)."""
     g = _subdivided(grid, subdivide)
     if pad_to is not None:
         try:
@@ -62,10 +67,18 @@ def static_world_from_grid(grid: Grid, pad_to: tuple[int, int] | None = None, *,
         occ = np.ones((ph, pw), dtype=bool)
         occ[:g.height, :g.width] = g.occupancy
         g = Grid(occ, g.resolution, meta=g.meta)
-    return StaticWorld(distance_field=jnp.asarray(g.distance_field, jnp.float32),
-                       occupancy=jnp.asarray(g.occupancy),
-                       integral_image=jnp.asarray(g.integral_image, jnp.float32),
-                       resolution=jnp.float32(g.resolution))
+    return g
+
+
+def static_world_arrays(grid: Grid, pad_to: tuple[int, int] | None = None, *,
+                        subdivide: int = 1) -> StaticWorld:
+    """:func:`static_world_from_grid` as NumPy arrays (the same values and dtypes), for code
+    that builds many worlds on the host and stacks them (``jaxnav.sim.episode``)."""
+    g = _world_grid(grid, pad_to, subdivide)
+    return StaticWorld(distance_field=g.distance_field.astype(np.float32),
+                       occupancy=np.asarray(g.occupancy),
+                       integral_image=g.integral_image.astype(np.float32),
+                       resolution=np.float32(g.resolution))
 
 
 def stack_static_worlds(grids: Sequence[Grid], *, subdivide: int = 1) -> StaticWorld:

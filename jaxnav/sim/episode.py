@@ -276,7 +276,7 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         subdivide: DWA distance-field subdivision per cell; None = :func:`auto_subdivide`.
     Maps are padded below and to the right with blocked cells, like the outside of the map.
     """
-    from jaxnav.dwa.world import static_world_from_grid
+    from jaxnav.dwa.world import static_world_arrays
     if len(scenarios) == 0:
         raise ConfigError("need at least one scenario", field="scenarios")
     if len(key_nodes_list) != len(scenarios):
@@ -297,11 +297,11 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
             if g.height > h or g.width > w:
                 raise ConfigError(f"map {g.shape} exceeds the batch shape {(h, w)}", field="shapes")
             sub = subdivide or auto_subdivide(g.resolution, shape=g.shape)
-            world = static_world_from_grid(g, world_shape, subdivide=sub)
+            world = static_world_arrays(g, world_shape, subdivide=sub)
             occ = np.ones((h, w), bool)
             occ[:g.height, :g.width] = g.occupancy
             left, right = row_blocked_neighbours(occ)
-            cache[key] = (jax.tree.map(np.asarray, world), left, right)
+            cache[key] = (world, left, right)
         world, left, right = cache[key]
         route = route_nodes(kn, s.grid, s.start, s.goal)
         if len(route) > m:

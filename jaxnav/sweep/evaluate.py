@@ -644,7 +644,13 @@ class SimEvaluator:
 
         from jaxnav.sim.episode import batch_scenarios
         g = len(scns)
-        # the lane count depends on the call's size only (one compilation per chunk size)
+        # Longest first (by time limit, which grows with the route): the lanes then run out of
+        # work together instead of waiting for one long episode admitted last. Each episode's
+        # outcome does not depend on its lane or turn; results go back in the given order.
+        order = np.argsort([-float(s.time_limit) for s in scns], kind="stable")
+        scns = [scns[i] for i in order]
+        kns = [kns[i] for i in order]
+        p_all = {k: np.asarray(v)[order] for k, v in p_all.items()}
         # lanes per device depend on the call's size only (one compilation per chunk size);
         # each device runs the program one device runs for that many lanes
         per_dev = int(min(self.lanes, -(-n // n_dev)))
@@ -708,7 +714,9 @@ class SimEvaluator:
                     lane_ep[ended] = -1
         finally:
             rows.close()
-        return jax.tree.map(lambda *xs: np.stack(xs), *results)
+        back = np.empty(g, np.int64)
+        back[order] = np.arange(g)
+        return jax.tree.map(lambda *xs: np.stack(xs), *(results[j] for j in back))
 
 
 def _params_tree(p: dict, idx=None):
