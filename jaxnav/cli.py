@@ -201,9 +201,11 @@ def cmd_simulate(args) -> int:
     if args.params is not None:
         from jaxnav.params import load_params_file
         params = load_params_file(args.params)
+    config = _dwa_options(args.planner, args.dwa)
     scenarios = [load_scenario(p) for p in args.scenarios]  # validate all before any work
     keep = args.json or args.plot is not None or args.gif is not None
-    results = simulate(scenarios, planner=args.planner, params=params, keep_trajectory=keep)
+    results = simulate(scenarios, planner=args.planner, params=params, keep_trajectory=keep,
+                       config=config)
     for r in results:
         if args.json:
             _print_json(r)
@@ -222,6 +224,37 @@ def cmd_simulate(args) -> int:
                 animate_episode(r, s, _numbered(args.gif, i, n))
         print(f"figures written: {args.plot or ''} {args.gif or ''}".rstrip(), file=sys.stderr)
     return 0
+
+
+def _dwa_options(planner: str, items) -> object:
+    """``--dwa KEY=VALUE`` options as the pipeline's DWAConfig with them applied (None: none)."""
+    if not items:
+        return None
+    from jaxnav.errors import ConfigError
+    from jaxnav.sim.api import dwa_config_for
+    overrides = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"expected KEY=VALUE, got {item!r}", field="--dwa")
+        low = text.strip().lower()
+        if low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        overrides[key.strip()] = value
+    try:
+        return dwa_config_for(planner, overrides)
+    except ConfigError as e:
+        raise ConfigError(e.problem, field=f"--dwa {e.field}" if e.field else "--dwa") from None
+    except TypeError as e:
+        raise ConfigError(str(e), field="--dwa") from None
 
 
 # ---------------------------------------------------------------------------------- sweep
@@ -352,6 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="improved (default) | traditional | astar-apf | rrt-dwa")
     s.add_argument("--params", type=Path, default=None,
                    help="DWA parameters: a sweep's best.json or a flat TOML/JSON")
+    s.add_argument("--dwa", action="append", default=[], metavar="KEY=VALUE",
+                   help="static DWA option over the planner's (repeatable), e.g. "
+                   "--dwa rollout=ramp_omega --dwa horizon=40; fields of jaxnav.dwa.DWAConfig")
     s.add_argument("--json", action="store_true", help="one JSON episode result per scenario")
     s.add_argument("--plot", type=Path, default=None,
                    help="PNG of the run (numbered _000, _001... for several scenarios)")

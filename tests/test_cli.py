@@ -88,3 +88,29 @@ def test_help_for_every_command():
     for cmd in ("plan", "scen", "simulate", "generate", "reproduce", "sweep", "bench", "demo"):
         rc, out, _ = run_cli(cmd, "--help")
         assert rc == 0 and "usage" in out.lower()
+
+
+@pytest.mark.parametrize("option,needle", [
+    ("rollout=bogus", "--dwa rollout: must be one of"),
+    ("rolout=ramp", "--dwa rolout: unknown DWA option"),
+    ("horizon", "--dwa: expected KEY=VALUE"),
+    ("horizon=0", "--dwa horizon: must be a positive integer"),
+])
+def test_simulate_bad_dwa_option_exits_2_naming_it(tmp_path, option, needle):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    rc, _, err = run_cli("simulate", f, "--dwa", option)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert needle in err, err
+
+
+def test_simulate_dwa_option_changes_the_run(tmp_path, capsys):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 2, time_limit=4.0)[0][0], tmp_path / "s.json")
+    runs = []
+    for extra in ([], ["--dwa", "rollout=ramp_omega"]):
+        assert main(["simulate", str(f), "--json", *extra]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    assert runs[0]["trajectory"] != runs[1]["trajectory"]

@@ -78,6 +78,11 @@ def test_valid_config_defaults():
     ("params.nope", 0.1, "params.nope"),
     ("run.chunk_episodes", 0, "run.chunk_episodes"),
     ("run.workers", 4, "run.workers"),
+    ("planner.dwa.rolout", "ramp", "planner.dwa.rolout"),
+    ("planner.dwa.rollout", "accelerate", "planner.dwa.rollout"),
+    ("planner.dwa.horizon", 0, "planner.dwa.horizon"),
+    ("planner.dwa.max_obstacles", 8, "planner.dwa.max_obstacles"),  # follows the scenarios
+    ("planner.dwa", 3, "planner.dwa"),
 ])
 def test_bad_config_names_the_key(path, value, field):
     with pytest.raises(ConfigError) as e:
@@ -181,3 +186,7 @@ def test_config_hash_tracks_what_changes_rows(tmp_path):
     assert parse_sweep_config(base(**{"scenarios.seed": 1})).config_hash() != h
     assert parse_sweep_config(base(**{"search.space.alpha": [0.02, 0.06]})).config_hash() != h
     assert parse_sweep_config(base(**{"objective.success": 2.0})).config_hash() != h
+    # [planner.dwa] changes the rows; an empty one is the pipeline's configuration
+    ramp = parse_sweep_config(base(**{"planner.dwa.rollout": "ramp"}))
+    assert ramp.config_hash() != h and ramp.dwa == (("rollout", "ramp"),)
+    assert parse_sweep_config(base(**{"planner.dwa": {}})).config_hash() == h

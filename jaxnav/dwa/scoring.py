@@ -455,7 +455,7 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     there sooner, that is the stricter count).
     """
     pose = jnp.asarray(state.pose, jnp.float32)
-    nv, nw, steps, dt = config.n_v, config.n_omega, config.horizon, config.dt
+    nw, steps, dt = config.n_omega, config.horizon, config.dt
     vs, ws = window_axes(state.velocity, config)  # shape=(nv,), (nw,)
     if config.rollout == "constant":
         times = sample_times(dt, steps)

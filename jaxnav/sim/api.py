@@ -450,6 +450,21 @@ def _label(s: Scenario, i: int) -> str:
     return s.name or (os.fspath(s.file) if s.file else f"scenario[{i}]")
 
 
+def dwa_config_for(planner: str, overrides=()) -> DWAConfig:
+    """The pipeline's DWA configuration with ``overrides`` (a dict or pairs of static
+    :class:`DWAConfig` fields, e.g. ``{"rollout": "ramp_omega"}``) applied: what ``jaxnav
+    simulate --dwa`` and a sweep's ``[planner.dwa]`` run. Bad values raise ``ConfigError``
+    naming the field."""
+    base = get_pipeline(planner).dwa_config()
+    overrides = dict(overrides)
+    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(DWAConfig)})
+    if unknown:
+        raise ConfigError(f"unknown DWA option; known: "
+                          f"{', '.join(f.name for f in dataclasses.fields(DWAConfig))}",
+                          field=unknown[0])
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
 def episode_configs(scenarios: Sequence[Scenario], base: DWAConfig) -> list[DWAConfig]:
     """The DWA configuration of each scenario's episode: ``base`` with the scenario's ``robot``
     overrides, and one obstacle padding for all (the most obstacles of any scenario, at least

@@ -203,8 +203,13 @@ def _geometry_for_gradients(config: DWAConfig, state: RobotState, target: jax.Ar
     pieces with plain reductions so that reverse mode can go through them (the DWA's fused
     variadic reduce has no derivative rule). Same formulas, so the values agree; only their
     derivatives are used (see :func:`soft_dwa_step`)."""
-    from jaxnav.dwa.scoring import (candidate_paths, clearance_at, heading_term, sample_times,
-                                    velocity_term)
+    from jaxnav.dwa.scoring import (
+        candidate_paths,
+        clearance_at,
+        heading_term,
+        sample_times,
+        velocity_term,
+    )
     nv, nw, steps, dt = config.n_v, config.n_omega, config.horizon, config.dt
     times = sample_times(dt, steps)  # shape=(T,), s
     paths = candidate_paths(config, state)

@@ -196,6 +196,8 @@ class SweepConfig:
     name: str | None = None
     source: str | None = None  # the TOML file, if any (not hashed: a copy elsewhere resumes)
     gradient: GradientSpec | None = None  # [search.gradient], method gradient only
+    # [planner.dwa]: static DWAConfig fields over the pipeline's (rollout, margins, horizon...)
+    dwa: tuple[tuple[str, Any], ...] = ()
     extra: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -226,7 +228,9 @@ class SweepConfig:
             "name": self.name,
             "scenarios": scen,
             "planner": {"name": self.planner,
-                        "astar_safety_distance": self.astar_safety_distance},
+                        "astar_safety_distance": self.astar_safety_distance,
+                        # only when set: configurations without it keep their hashes
+                        **({"dwa": dict(self.dwa)} if self.dwa else {})},
             "search": search,
             "params": dict(self.base_params),
             "objective": dict(self.objective),
@@ -280,9 +284,10 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
 
     planner_t = data.get("planner", {})
     v.table(planner_t, "planner")
-    v.keys(planner_t, "planner", {"name", "astar_safety_distance"})
+    v.keys(planner_t, "planner", {"name", "astar_safety_distance", "dwa"})
     planner = planner_t.get("name", "improved")
     v.choice(planner, "planner.name", PLANNERS)
+    dwa = _parse_dwa(v, planner_t.get("dwa", {}), planner)
     astar_d = planner_t.get("astar_safety_distance", "safety_distance")
     if isinstance(astar_d, str):
         v.choice(astar_d, "planner.astar_safety_distance", ASTAR_D_MODES)
@@ -350,7 +355,26 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
                        base_params=tuple((k, float(base[k])) for k in PARAM_NAMES),
                        objective=tuple(objective), chunk_episodes=chunk, memory_mb=memory_mb,
                        name=name, source=None if file is None else os.fspath(file),
-                       gradient=gradient)
+                       gradient=gradient, dwa=dwa)
+
+
+def _parse_dwa(v: _Validator, t, planner: str) -> tuple[tuple[str, Any], ...]:
+    """``[planner.dwa]``: DWAConfig fields (static: each value compiles its own program), checked
+    by building the configuration (errors name ``planner.dwa.<field>``)."""
+    import dataclasses
+
+    from jaxnav.dwa import DWAConfig
+    from jaxnav.sim.api import dwa_config_for
+    v.table(t, "planner.dwa")
+    names = {f.name for f in dataclasses.fields(DWAConfig)}
+    v.keys(t, "planner.dwa", names - {"max_obstacles"})  # padding follows the scenarios
+    try:
+        dwa_config_for(planner, t)
+    except ConfigError as e:
+        v.fail(e.problem, f"planner.dwa.{e.field}" if e.field else "planner.dwa")
+    except TypeError as e:
+        v.fail(str(e), "planner.dwa")
+    return tuple(sorted(t.items()))
 
 
 def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:
