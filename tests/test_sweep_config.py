@@ -190,3 +190,19 @@ def test_config_hash_tracks_what_changes_rows(tmp_path):
     ramp = parse_sweep_config(base(**{"planner.dwa.rollout": "ramp"}))
     assert ramp.config_hash() != h and ramp.dwa == (("rollout", "ramp"),)
     assert parse_sweep_config(base(**{"planner.dwa": {}})).config_hash() == h
+
+
+def test_every_shipped_sweep_file_is_valid():
+    """What users copy from sweeps/ parses: sweep files and method comparisons alike."""
+    import tomllib
+    from pathlib import Path
+
+    from jaxnav.sweep.compare import _method_config, load_compare_config
+    files = sorted((Path(__file__).parents[1] / "sweeps").glob("*.toml"))
+    assert len(files) >= 7
+    for f in files:
+        if "methods" in tomllib.loads(f.read_text()):
+            cfg = load_compare_config(f)
+            assert all(_method_config(cfg, m).method for m in cfg["methods"]), f
+        else:
+            assert load_sweep_config(f).method in ("grid", "random", "gradient"), f
