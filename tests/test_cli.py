@@ -96,21 +96,31 @@ def test_help_for_every_command():
     ("horizon", "--dwa: expected KEY=VALUE"),
     ("horizon=0", "--dwa horizon: must be a positive integer"),
 ])
-def test_simulate_bad_dwa_option_exits_2_naming_it(tmp_path, option, needle):
+def test_simulate_bad_dwa_option_exits_2_naming_it(tmp_path, capsys, option, needle):
     from jaxnav.sim.examples import room_scenarios
     from jaxnav.sim.scenario import save_scenario
     f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
-    rc, _, err = run_cli("simulate", f, "--dwa", option)
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert main(["simulate", str(f), "--dwa", option]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert needle in err, err
 
 
-def test_simulate_dwa_option_changes_the_run(tmp_path, capsys):
+def test_simulate_dwa_options_reach_the_simulator(tmp_path, capsys, monkeypatch):
+    import jaxnav.sim
     from jaxnav.sim.examples import room_scenarios
     from jaxnav.sim.scenario import save_scenario
-    f = save_scenario(room_scenarios(1, 2, time_limit=4.0)[0][0], tmp_path / "s.json")
-    runs = []
-    for extra in ([], ["--dwa", "rollout=ramp_omega"]):
-        assert main(["simulate", str(f), "--json", *extra]) == 0
-        runs.append(json.loads(capsys.readouterr().out))
-    assert runs[0]["trajectory"] != runs[1]["trajectory"]
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    seen = {}
+
+    def fake_simulate(scenarios, planner, params, keep_trajectory, config):
+        seen["config"] = config
+        return []
+    monkeypatch.setattr(jaxnav.sim, "simulate", fake_simulate)
+    assert main(["simulate", str(f), "--dwa", "rollout=ramp_omega", "--dwa", "horizon=25",
+                 "--dwa", "predict_obstacles=false", "--dwa", "hard_margin=0.04"]) == 0
+    c = seen["config"]
+    assert (c.rollout, c.horizon, c.predict_obstacles, c.hard_margin) == ("ramp_omega", 25,
+                                                                          False, 0.04)
+    assert c.heading_to_key_node  # the rest is the improved planner's configuration
+    assert main(["simulate", str(f)]) == 0 and seen["config"] is None

@@ -90,11 +90,23 @@ def test_soft_step_is_the_dwa_step_at_low_temperature(rollout):
         np.testing.assert_allclose(np.asarray(s.control), np.asarray(h.control), atol=1e-5)
         checked += int(h.n_admissible) > 0
     assert checked >= 6
-    # Derivatives through the rollouts (with respect to the pose and the weights) are finite.
-    g = jax.grad(lambda p, a: jnp.sum(soft_dwa_step(
-        P._replace(alpha=a), cfg, RobotState(p, vel), goal, goal, world, obs, jnp.float32(0.3),
-        "full").control), argnums=(0, 1))(pose, P.alpha)
-    assert all(np.isfinite(np.asarray(x)).all() for x in g)
+    if rollout == "constant":
+        return  # its derivatives: test_gradient_matches_central_finite_differences and below
+    # The soft step's state derivatives go through the rollouts: the ramp rollouts' derivatives
+    # with respect to the pose and velocity match central finite differences (float64 off, so
+    # a loose tolerance; the end points move smoothly with both).
+    from jaxnav.dwa.scoring import candidate_paths
+
+    def ends(pose, vel):
+        p = candidate_paths(cfg, RobotState(pose, vel))
+        return jnp.sum(p.px[:, :, -1] * 0.3 + p.py[:, :, -1] * 0.7)
+    vel = jnp.array([0.4, 0.05], jnp.float32)
+    g_pose, g_vel = jax.jit(jax.grad(ends, argnums=(0, 1)))(pose, vel)
+    for k in range(3):
+        e = jnp.zeros(3).at[k].set(1e-2)
+        fd = (ends(pose + e, vel) - ends(pose - e, vel)) / 2e-2
+        np.testing.assert_allclose(float(g_pose[k]), float(fd), rtol=2e-2, atol=2e-2)
+    assert np.isfinite(np.asarray(g_vel)).all()
 
 
 # ------------------------------------------------------------------------------ episodes

@@ -84,7 +84,7 @@ def test_planner_dwa_table_reaches_the_episodes(tiny, tmp_path):
     """``[planner.dwa]`` (static DWA options) gives the rows simulate gives with that config."""
     from jaxnav.dwa import DWAConfig
     from jaxnav.sim import load_scenario, simulate
-    root, _, _ = tiny
+    root, _, default_rows = tiny
     toml = TOML.replace('astar_safety_distance = "robot"',
                         'astar_safety_distance = "robot"\n[planner.dwa]\nrollout = "ramp_omega"')
     toml = toml.replace("alpha = [0.05, 0.2]", "alpha = [0.05]")
@@ -95,12 +95,12 @@ def test_planner_dwa_table_reaches_the_episodes(tiny, tmp_path):
     scenarios = [load_scenario(f) for f in sorted((root / "scn").glob("*.json"))]
     ref = simulate(scenarios, "improved", params={"alpha": 0.05}, keep_trajectory=False,
                    config=DWAConfig.improved(rollout="ramp_omega"))
-    plain = simulate(scenarios, "improved", params={"alpha": 0.05}, keep_trajectory=False)
     assert [int(x) for x in df["steps"]] == [r["steps"] for r in ref]
     assert list(df["reason"]) == [r["reason"] for r in ref]
     np.testing.assert_allclose(df["path_length"], [r["path_length"] for r in ref], rtol=1e-6)
-    # and it is not the default configuration's run
-    assert not np.allclose([r["path_length"] for r in ref], [r["path_length"] for r in plain])
+    # and it is not the default configuration's run (the fixture's alpha = 0.05 rows)
+    plain = default_rows[default_rows["point_id"] == 0].sort_values("scenario_id")
+    assert not np.allclose(df["path_length"], plain["path_length"])
 
 
 def test_kill_9_of_the_cli_then_resume(tiny, tmp_path):
