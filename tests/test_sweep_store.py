@@ -267,3 +267,17 @@ def test_module_cli_exit_codes(tmp_path):
     r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(bad), "--backend", "mpi"],
                        check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_sweep_bench_reports_throughput_memory_and_its_profile(tmp_path):
+    """`jaxnav bench sweep`'s result on a tiny run: the keys DESIGN §7 and the README quote, and
+    a profile whose parts are real times (the numbers themselves are measured, not asserted)."""
+    pytest.importorskip("pyarrow")
+    from jaxnav.bench.sweep import run_sweep_bench
+    from jaxnav.sweep.evaluate import TIMED_PARTS
+    r = run_sweep_bench(episodes=12, lanes=4, out_dir=tmp_path / "out")
+    assert r["episodes"] == 12 and r["episodes_per_s"] > 0 and r["peak_rss_mb"] > 50
+    assert r["episodes_per_s_total"] <= r["episodes_per_s"]
+    assert set(r["profile_s"]) == set(TIMED_PARTS)
+    assert r["profile_s"]["first_block"] > 0 and r["profile_s"]["rows"] > 0
+    assert 0 <= r["success_rate"] <= 1 and r["mean_steps"] > 0

@@ -9,7 +9,10 @@ temporary folder, and reports:
 - ``episodes_per_s_total``: the same with scenario generation included;
 - ``peak_rss_mb``: the peak resident memory of this process (and of its finished children,
   e.g. planning workers), from ``getrusage``;
-- ``load_average``: the machine's load at the end (other work running beside the bench).
+- ``load_average``: the machine's load at the end (other work running beside the bench);
+- ``profile_s``: wall seconds by part of the simulation (:data:`jaxnav.sweep.evaluate.TIMED_PARTS`:
+  global planning, the first block of lane steps with its compilation, the later blocks, the
+  episode outputs, and the rows built in a background thread alongside).
 
 ``JAXNAV_HOST_DEVICES=2`` (or ``--devices 2`` here) splits the CPU into two JAX devices: XLA
 runs one CPU device's episode step on one core, so this is how the lanes use two cores.
@@ -115,6 +118,8 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
         "mean_steps": float(df["steps"].mean()),
         "devices": [str(d) for d in jax.devices()],
         "lanes_per_device": int(ev.inner.lanes),
+        # wall seconds by part (rows: in a background thread, overlapping the others)
+        "profile_s": {k: round(v, 2) for k, v in getattr(ev.inner, "timings", {}).items()},
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip()
                    + f", {os.cpu_count()} CPUs",

@@ -21,6 +21,7 @@ import functools
 import hashlib
 import io
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -376,12 +377,17 @@ class _Rows:
         self.ahead = max(self.block, int(ahead))
         self.submitted = 0  # blocks submitted
         self.cur, self.cur_b = None, -1
+        self.build_s = 0.0  # s spent building rows (in the thread)
 
     def _build(self, b):
         from jaxnav.sim.episode import batch_scenarios
         scns, kns, config, shapes = self.args
         lo, hi = b * self.block, min((b + 1) * self.block, self.g)
-        return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes)
+        t0 = time.perf_counter()
+        try:
+            return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes)
+        finally:
+            self.build_s += time.perf_counter() - t0
 
     def take(self, lo: int, k: int):
         """Rows of episodes ``lo .. lo + k - 1`` (NumPy leaves ``(k, ...)``); ask in order."""
@@ -436,6 +442,10 @@ def _pad_key_nodes(m: int) -> int:
     return int(-(-m // 8) * 8)
 
 
+#: The parts of :attr:`SimEvaluator.timings`.
+TIMED_PARTS = ("planning", "first_block", "blocks", "finish", "rows")
+
+
 class SimEvaluator:
     """Episodes exactly as ``jaxnav simulate`` runs them (rows equal its results), many at a
     time.
@@ -465,6 +475,10 @@ class SimEvaluator:
         self.early_exit = early_exit
         self.lanes = lanes  # None/0: one vmapped call per group instead of lane recycling
         self.block_steps = block_steps  # control steps between two recycling checks
+        # Wall seconds by part, summed over this process's evaluate calls (jaxnav bench sweep
+        # reports them): planning, first_block (its compilation included), blocks (the later
+        # ones, admissions included), rows (built in the background thread: overlaps the rest).
+        self.timings: dict[str, float] = dict.fromkeys(TIMED_PARTS, 0.0)
 
     def __getstate__(self):
         return {"early_exit": self.early_exit, "lanes": self.lanes,
@@ -538,7 +552,9 @@ class SimEvaluator:
         scenario_id = np.asarray(scenario_id, np.int64)
         n = len(scenario_id)
         keys = [plan_key(cfg, x) for x in np.asarray(params["safety_distance"])]
+        t_plan = time.perf_counter()
         plan_of = {k: plans_for(prepared, cfg, k) for k in set(keys)}
+        self.timings["planning"] += time.perf_counter() - t_plan
         found = np.array([plan_of[keys[e]].found[scenario_id[e]] for e in range(n)], bool)
         out = _empty_metrics(n)
         for e in range(n):
@@ -671,6 +687,7 @@ class SimEvaluator:
         rows = _Rows(scns, kns, config, shapes, slots * n_dev, ahead=2 * slots * n_dev)
         results = [None] * g
         nxt = 0  # next episode to admit
+        first = True
         try:
             while True:
                 fresh = np.zeros(lanes, bool)
@@ -705,16 +722,23 @@ class SimEvaluator:
                     nxt += len(chosen)
                 if (lane_ep < 0).all():
                     break
+                t_block = time.perf_counter()
                 carry = advance(lane_p, lane_batch, carry, fresh)
                 done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
+                self.timings["first_block" if first else "blocks"] += (time.perf_counter()
+                                                                       - t_block)
+                first = False
                 ended = done & (lane_ep >= 0)
                 if ended.any():
+                    t_fin = time.perf_counter()
                     outs = jax.tree.map(np.asarray, finish(lane_p, lane_batch, carry))
+                    self.timings["finish"] += time.perf_counter() - t_fin
                     for lane in np.flatnonzero(ended):
                         results[lane_ep[lane]] = jax.tree.map(lambda x, j=lane: x[j], outs)
                     lane_ep[ended] = -1
         finally:
             rows.close()
+            self.timings["rows"] += rows.build_s
         back = np.empty(g, np.int64)
         back[order] = np.arange(g)
         return jax.tree.map(lambda *xs: np.stack(xs), *(results[j] for j in back))
