@@ -247,8 +247,11 @@ def _dwa_options(planner: str, items) -> object:
                 try:
                     value = float(text)
                 except ValueError:
-                    value = text
-        overrides[key.strip()] = value
+                    value = text.strip()
+        key = key.strip()
+        if key == "max_obstacles":  # as in [planner.dwa]: the scenarios set the padding
+            raise ConfigError("is set by the scenarios' obstacles", field="--dwa max_obstacles")
+        overrides[key] = value
     try:
         return dwa_config_for(planner, overrides)
     except ConfigError as e:

@@ -45,6 +45,9 @@ CONFIGS = {
     "ramp": DWAConfig.improved(rollout="ramp"),
     "ramp_v": DWAConfig.improved(rollout="ramp_v", n_v=7, n_omega=9),
     "ramp_omega": DWAConfig.improved(rollout="ramp_omega", n_v=7, n_omega=9),
+    # Ramps into reverse.
+    "ramp_reverse": DWAConfig.improved(rollout="ramp", v_min=-0.3, n_v=5, n_omega=7, horizon=12,
+                                       max_obstacles=3),
 }
 
 
@@ -76,14 +79,14 @@ def ref_rollout(pose, v, w, t):
 
 
 def ref_ramp_rollout(pose, vel, v, w, cfg):
-    """The ``"ramp"`` rollout integrated period by period with the textbook arcs (float64): in
-    period m the robot drives at ``clip(v0 + m (v - v0))`` and turns at ``clip(w0 + m (w -
-    w0))``. Returns x, y, theta at the end of each period and the last period's speed."""
+    """The ramp rollouts integrated period by period with the textbook arcs (float64): in
+    period m the robot drives at ``clip(v + (m - 1) (v - v0))`` and turns at ``clip(w + (m - 1)
+    (w - w0))`` (only the ramped ones change). Returns x, y, theta at the end of each period and
+    each period's speed."""
     x, y, th = (float(a) for a in pose)
-    xs, ys, ths = [], [], []
+    xs, ys, ths, speeds = [], [], [], []
     dv = v - vel[0] if cfg.rollout in ("ramp", "ramp_v") else 0.0
     dw = w - vel[1] if cfg.rollout in ("ramp", "ramp_omega") else 0.0
-    vm = v
     for m in range(1, cfg.horizon + 1):
         vm = min(max(v + (m - 1) * dv, cfg.v_min), cfg.v_max)
         wm = min(max(w + (m - 1) * dw, -cfg.omega_max), cfg.omega_max)
@@ -91,7 +94,8 @@ def ref_ramp_rollout(pose, vel, v, w, cfg):
         xs.append(float(x))
         ys.append(float(y))
         ths.append(float(th))
-    return np.array(xs), np.array(ys), np.array(ths), vm
+        speeds.append(vm)
+    return np.array(xs), np.array(ys), np.array(ths), np.array(speeds)
 
 
 def ref_static(x, y, df, res):
@@ -178,9 +182,10 @@ def ref_step(params: dict, cfg: DWAConfig, case: dict, speed_limit=None) -> dict
     for v in vs:
         for w in ws:
             if cfg.rollout != "constant":
-                x, y, th, v_end = ref_ramp_rollout(pose, vel, v, w, cfg)
+                x, y, th, speeds = ref_ramp_rollout(pose, vel, v, w, cfg)
+                v_end = speeds[-1]
             else:
-                (x, y, th), v_end = ref_rollout(pose, v, w, t), v
+                (x, y, th), v_end, speeds = ref_rollout(pose, v, w, t), v, None
             c_s = ref_static(x, y, df, res) - r
             c_o = ref_obstacle(x, y, t, cfg, obs) - om - r
             if cfg.dwell_horizon > 0:
@@ -191,7 +196,10 @@ def ref_step(params: dict, cfg: DWAConfig, case: dict, speed_limit=None) -> dict
                 static_ok = True
             else:
                 k = bad[0]  # samples before the first one inside the margin
-                static_ok = k > 0 and v * v <= 2 * cfg.a_max * abs(v) * k * cfg.dt
+                d_c = abs(v) * k * cfg.dt  # driven to the last safe sample (held speed)
+                if speeds is not None:  # a ramp: what it drives there, if less
+                    d_c = min(d_c, float(np.sum(np.abs(speeds[:k]))) * cfg.dt)
+                static_ok = k > 0 and v * v <= 2 * cfg.a_max * d_c
             admissible = static_ok and c_o.min() >= m_o
             if math.hypot(target[1] - y[-1], target[0] - x[-1]) < 1e-6:
                 heading = 1.0  # documented convention: ending on the target faces it
@@ -345,13 +353,38 @@ def assert_same_choice(out, ref, ref_scores_tol=1e-6):
 
 
 # ============================================================================ tests
+@pytest.mark.parametrize("rollout", ["ramp", "ramp_v", "ramp_omega"])
+@pytest.mark.parametrize("limits,velocity", [
+    ({"v_max": 0.9}, (1.9, 0.0)),  # far above v_max: the window collapses onto it
+    ({"v_min": 0.8}, (0.0, 0.0)),  # at rest below v_min (a stopped robot that must move)
+    ({"v_min": 0.8, "v_max": 1.0}, (-3.0, 0.5)),  # far below, turning faster than allowed
+    ({"v_min": -0.3}, (0.01, -0.1)),  # reversing allowed, braking through zero
+])
+def test_ramp_rollouts_equal_period_by_period_integration(rollout, limits, velocity):
+    """Also for velocities outside the limits (a hand-set state), where the window collapses."""
+    from jaxnav.dwa.scoring import candidate_paths
+    cfg = DWAConfig.improved(rollout=rollout, n_v=7, n_omega=5, **limits)
+    pose = np.array([3.0, 2.0, 0.7])
+    vel = np.array(velocity, np.float64)
+    paths = candidate_paths(cfg, RobotState(jnp.asarray(pose, jnp.float32),
+                                            jnp.asarray(vel, jnp.float32)))
+    bounds = window_bounds(jnp.asarray(vel, jnp.float32), cfg)
+    for i, v in enumerate(np.asarray(paths.vs, np.float64)):
+        for j, w in enumerate(np.asarray(paths.ws, np.float64)):
+            v_in = min(max(v, float(bounds.v_lo)), float(bounds.v_hi))
+            x, y, _, speeds = ref_ramp_rollout(pose, vel, v_in, w, cfg)
+            np.testing.assert_allclose(np.asarray(paths.px[i, j]), x, atol=2e-4)
+            np.testing.assert_allclose(np.asarray(paths.py[i, j]), y, atol=2e-4)
+            np.testing.assert_allclose(float(paths.v_end[i]), speeds[-1], atol=1e-5)
+
+
 @pytest.mark.parametrize("variant", ["improved", "traditional", "reverse", "paper_sigma", "ramp",
-                                     "ramp_v", "ramp_omega"])
+                                     "ramp_v", "ramp_omega", "ramp_reverse"])
 def test_matches_numpy_reference(variant):
     cfg = CONFIGS[variant]
     rng = np.random.default_rng({"improved": 1, "traditional": 2, "reverse": 3,
                                  "paper_sigma": 4, "ramp": 5, "ramp_v": 6,
-                                 "ramp_omega": 7}[variant])
+                                 "ramp_omega": 7, "ramp_reverse": 8}[variant])
     n_same = n_recover = 0
     n = 30
     for trial in range(n):

@@ -107,11 +107,18 @@ def test_density_scaling_is_decreasing_and_switchable():
     ("dt", float("nan")), ("a_max", -0.2), ("v_max", 0.0), ("n_v", 0), ("horizon", 2.5),
     ("omega_max", float("inf")), ("robot_radius", -0.1), ("density_reference", 1.5),
     ("sensor_range", "far"), ("rollout", "accelerating"), ("normalisation", "max"),
+    ("horizon", 25.0), ("n_v", True), ("dt", True), ("predict_obstacles", 1),
 ])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ConfigError) as e:
         DWAConfig(**{field: value})
     assert e.value.field == field
+
+
+def test_integer_values_of_float_fields_are_the_same_configuration():
+    assert DWAConfig(v_max=1) == DWAConfig(v_max=1.0)
+    assert isinstance(DWAConfig(v_max=1).v_max, float)
+    assert hash(DWAConfig(a_max=1)) == hash(DWAConfig(a_max=1.0))
 
 
 def test_v_min_above_v_max_is_an_error():

@@ -93,8 +93,8 @@ def test_soft_step_is_the_dwa_step_at_low_temperature(rollout):
     if rollout == "constant":
         return  # its derivatives: test_gradient_matches_central_finite_differences and below
     # The soft step's state derivatives go through the rollouts: the ramp rollouts' derivatives
-    # with respect to the pose and velocity match central finite differences (float64 off, so
-    # a loose tolerance; the end points move smoothly with both).
+    # with respect to the heading (x and y enter linearly) and the velocity match central finite
+    # differences (float32, so a loose tolerance; the end points move smoothly with both).
     from jaxnav.dwa.scoring import candidate_paths
 
     def ends(pose, vel):
@@ -106,7 +106,10 @@ def test_soft_step_is_the_dwa_step_at_low_temperature(rollout):
         e = jnp.zeros(3).at[k].set(1e-2)
         fd = (ends(pose + e, vel) - ends(pose - e, vel)) / 2e-2
         np.testing.assert_allclose(float(g_pose[k]), float(fd), rtol=2e-2, atol=2e-2)
-    assert np.isfinite(np.asarray(g_vel)).all()
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(1e-3)
+        fd = (ends(pose, vel + e) - ends(pose, vel - e)) / 2e-3
+        np.testing.assert_allclose(float(g_vel[k]), float(fd), rtol=5e-2, atol=5e-2)
 
 
 # ------------------------------------------------------------------------------ episodes

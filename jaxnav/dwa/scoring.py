@@ -434,6 +434,9 @@ class CandidatePaths(NamedTuple):
     py: jax.Array  # shape=(nv, nw, T), m
     theta: jax.Array  # shape=(nw, T), rad (unwrapped): heading, the same for every speed
     v_end: jax.Array  # shape=(nv,), m/s: the speed of the rollout's last period
+    # shape=(nv, T + 1), m: distance driven after k = 0..T periods (ramps only; None when held:
+    # then it is |v| k dt)
+    travelled: jax.Array | None = None
 
 
 def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
@@ -444,15 +447,16 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     towards its samples, here with the window's own accelerations): candidate ``(v_i, w_j)`` is
     the first period of a ramp that keeps changing the speed by ``v_i - v`` and the turn rate by
     ``w_j - w`` every period, clipped to the limits, so that a robot at rest sees where
-    accelerating takes it and a fast one sees itself stop; ``"ramp_v"`` ramps the speed only
+    accelerating takes it and a fast one sees itself stop (or, with ``v_min < 0``, go on into
+    reverse down to ``v_min``); ``"ramp_v"`` ramps the speed only
     (turn rate held), ``"ramp_omega"`` the turn rate only (speed held). Each period is an exact
     arc; a ramp's speeds are linear in the period index until they reach a limit, so positions
     stay separable (:func:`jaxnav.dwa.dynamics.ramp_chords`). The first period is the candidate
-    itself in every mode, so the window, the controls and the choice keep their meaning; Fox's
-    braking rule of admissibility is applied to the first period's speed and the samples' time
-    index as for ``"constant"`` (the robot can brake from the first period's speed before the
-    first sample inside the margin, counted at that speed: for an accelerating ramp, which gets
-    there sooner, that is the stricter count).
+    itself in every mode, so the window, the controls and the choice keep their meaning. Fox's
+    braking rule of admissibility is applied to the first period's speed ``v`` with the distance
+    to the first sample inside the margin counted the stricter way, ``min(|v| k dt, distance the
+    ramp drives in k periods)``: for a held speed both are the same; a decelerating ramp drives
+    less than ``|v| k dt``, an accelerating one gets there sooner (smaller ``k``).
     """
     pose = jnp.asarray(state.pose, jnp.float32)
     nw, steps, dt = config.n_omega, config.horizon, config.dt
@@ -473,13 +477,18 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     sums, theta = ramp_chords(pose[2], ws, ws - w0 if ramp_w else jnp.zeros_like(ws),
                               config.omega_max, dt, steps)
     m = np.arange(1, steps + 1, dtype=np.float32)
-    dv = vs - v0 if ramp_v else jnp.zeros_like(vs)  # shape=(nv,): speed change per period
-    base = vs - dv  # speed of period m is base + m dv
-    linear = base[:, None] + dv[:, None] * jnp.asarray(m[None, :])  # shape=(nv, T)
-    v_lim = jnp.where(dv > 0, config.v_max, config.v_min)  # the limit a ramp runs into
+    # The first period's speeds exactly inside the limits (samples of a window collapsed onto a
+    # limit may lie an ulp outside), so that the periods below the limit are a prefix.
+    vs_in = jnp.clip(vs, config.v_min, config.v_max)
+    dv = vs_in - v0 if ramp_v else jnp.zeros_like(vs)  # shape=(nv,): speed change per period
+    base = vs_in - dv  # speed of period m is base + m dv
+    # ... written from the first period's speed, so that period 1 is vs_in exactly
+    linear = vs_in[:, None] + dv[:, None] * jnp.asarray(m[None, :] - 1.0)  # shape=(nv, T)
+    # The limit a ramp runs into (a held speed: itself, never reached beyond it).
+    v_lim = jnp.where(dv > 0, config.v_max, jnp.where(dv < 0, config.v_min, vs_in))
     # Periods before the speed reaches its limit (a prefix: linear is monotone in m).
     free = (linear >= config.v_min) & (linear <= config.v_max)
-    m_free = jnp.sum(free.astype(jnp.int32), axis=-1)  # shape=(nv,), 0..T
+    m_free = jnp.sum(jnp.cumprod(free.astype(jnp.int32), axis=-1), axis=-1)  # (nv,), 1..T
     # Speed v_m = base + m dv for m <= m_free, v_lim after: position = xy + v_lim S0_k +
     # ((base - v_lim) S0_k + dv S1_k if k <= m_free else the same at k = m_free).
     padded = jnp.concatenate([jnp.zeros((4, nw, 1), jnp.float32), sums], axis=-1)
@@ -495,7 +504,10 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     py = pose[1] + vl * sums[1][None] + jnp.where(before, c0 * sums[1][None] + d3 * sums[3][None],
                                                   frozen_y[..., None])
     v_end = jnp.clip(linear[:, -1], config.v_min, config.v_max)
-    return CandidatePaths(vs, ws, px, py, theta, v_end)
+    speeds = jnp.where(jnp.asarray(m[None, :]) <= m_free[:, None], linear, v_lim[:, None])
+    travelled = jnp.concatenate([jnp.zeros((vs.shape[0], 1), jnp.float32),
+                                 jnp.cumsum(jnp.abs(speeds) * dt, axis=-1)], axis=-1)
+    return CandidatePaths(vs, ws, px, py, theta, v_end, travelled)
 
 
 def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
@@ -558,8 +570,16 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     clearance = _select_min(min_s, min_o)
     clear_steps = clear_steps.reshape(n)
     hit = clear_steps < steps
-    contact_distance = jnp.where(hit, jnp.abs(v) * clear_steps * dt, jnp.inf)
-    can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * jnp.abs(v) * clear_steps * dt, True)
+    if paths.travelled is None:  # held: the distance to the last safe sample is |v| k dt
+        contact_distance = jnp.where(hit, jnp.abs(v) * clear_steps * dt, jnp.inf)
+        can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * jnp.abs(v) * clear_steps * dt,
+                              True)
+    else:  # a ramp: that or what the ramp drives there, whichever is less
+        k = clear_steps.astype(jnp.int32).reshape(nv, nw)
+        d_ramp = jnp.take_along_axis(paths.travelled, k, axis=1).reshape(n)
+        d_c = _select_min(jnp.abs(v) * clear_steps * dt, d_ramp)
+        contact_distance = jnp.where(hit, d_c, jnp.inf)
+        can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * d_c, True)
     first_clear = clear_steps > 0  # the first sample (t = dt) keeps the static margin
     # The velocity term's speed: the rollout's last period's (the candidate's own when held).
     v_end = v if config.rollout == "constant" else jnp.repeat(paths.v_end, nw)

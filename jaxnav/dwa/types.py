@@ -183,10 +183,19 @@ class DWAConfig:
                               field="rollout")
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or f.name in ("normalisation", "rollout"):
+            kind = type(f.default)  # each field's type is its default's
+            if kind is str:
+                continue  # checked against its choices above
+            if kind is bool:
+                if not isinstance(v, bool):
+                    raise ConfigError(f"must be true or false, got {v!r}", field=f.name)
                 continue
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"must be a finite number, got {v!r}", field=f.name)
+            if kind is int and not isinstance(v, int):
+                raise ConfigError(f"must be a positive integer, got {v!r}", field=f.name)
+            if kind is float and not isinstance(v, float):
+                object.__setattr__(self, f.name, float(v))  # 25 and 25.0: one configuration
         for name in ("n_v", "n_omega", "horizon", "max_obstacles"):
             v = getattr(self, name)
             if int(v) != v or v < 1:

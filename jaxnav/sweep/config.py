@@ -369,12 +369,13 @@ def _parse_dwa(v: _Validator, t, planner: str) -> tuple[tuple[str, Any], ...]:
     names = {f.name for f in dataclasses.fields(DWAConfig)}
     v.keys(t, "planner.dwa", names - {"max_obstacles"})  # padding follows the scenarios
     try:
-        dwa_config_for(planner, t)
+        built = dwa_config_for(planner, t)
     except ConfigError as e:
         v.fail(e.problem, f"planner.dwa.{e.field}" if e.field else "planner.dwa")
     except TypeError as e:
         v.fail(str(e), "planner.dwa")
-    return tuple(sorted(t.items()))
+    # the values as the configuration holds them (25 and 25.0 for a float field: one hash)
+    return tuple(sorted((k, getattr(built, k)) for k in t))
 
 
 def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:

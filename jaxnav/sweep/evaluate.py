@@ -475,9 +475,12 @@ class SimEvaluator:
         self.early_exit = early_exit
         self.lanes = lanes  # None/0: one vmapped call per group instead of lane recycling
         self.block_steps = block_steps  # control steps between two recycling checks
-        # Wall seconds by part, summed over this process's evaluate calls (jaxnav bench sweep
-        # reports them): planning, first_block (its compilation included), blocks (the later
-        # ones, admissions included), rows (built in the background thread: overlaps the rest).
+        # Wall seconds by part, summed over this evaluator's lane-runner calls (jaxnav bench
+        # sweep reports them): planning (global paths), first_block (the first block of each
+        # group and chunk: the compilation shows here), blocks (the later blocks, with what
+        # dispatched asynchronously before them), finish (episode outputs), rows (built in the
+        # background thread, overlapping the rest). Admissions on the host are not timed; the
+        # replanning and fixed-batch paths record planning only.
         self.timings: dict[str, float] = dict.fromkeys(TIMED_PARTS, 0.0)
 
     def __getstate__(self):
