@@ -248,16 +248,11 @@ def _dwa_options(planner: str, items) -> object:
                     value = float(text)
                 except ValueError:
                     value = text.strip()
-        key = key.strip()
-        if key == "max_obstacles":  # as in [planner.dwa]: the scenarios set the padding
-            raise ConfigError("is set by the scenarios' obstacles", field="--dwa max_obstacles")
-        overrides[key] = value
+        overrides[key.strip()] = value
     try:
         return dwa_config_for(planner, overrides)
     except ConfigError as e:
         raise ConfigError(e.problem, field=f"--dwa {e.field}" if e.field else "--dwa") from None
-    except TypeError as e:
-        raise ConfigError(str(e), field="--dwa") from None
 
 
 # ---------------------------------------------------------------------------------- sweep

@@ -244,15 +244,14 @@ def _square_distance_field(blocked):
     # evaluated at the half-integers t = y -+ 1/2, gives them (it also offers each site at a cost
     # above its true one for the wrong side, which never wins the minimum), and y' = y adds
     # f(y). O(h) per column.
-    out = np.empty((w, h), dtype=np.float64)  # transposed: each column contiguous
-    gt = gx.T.copy()
+    out = np.empty((h, w), dtype=np.float64)
     f = np.empty(h, dtype=np.float64)
     v = np.empty(h, dtype=np.int64)
     z = np.empty(h + 1, dtype=np.float64)
     half = np.empty(h + 1, dtype=np.float64)  # half[i] = envelope at t = i - 1/2
     for x in range(w):
         for y in range(h):
-            f[y] = gt[x, y] * gt[x, y]
+            f[y] = gx[y, x] * gx[y, x]
         k = 0
         v[0] = 0
         z[0] = -np.inf
@@ -280,5 +279,5 @@ def _square_distance_field(blocked):
                 best = min(best, (t - p2) * (t - p2) + f[p2])
             half[i] = best
         for y in range(h):
-            out[x, y] = math.sqrt(min(f[y], half[y], half[y + 1]))
-    return out.T.copy()
+            out[y, x] = math.sqrt(min(f[y], half[y], half[y + 1]))
+    return out

@@ -493,21 +493,19 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     # ((base - v_lim) S0_k + dv S1_k if k <= m_free else the same at k = m_free).
     padded = jnp.concatenate([jnp.zeros((4, nw, 1), jnp.float32), sums], axis=-1)
     at_lim = jnp.take(padded, m_free, axis=-1)  # shape=(4, nw, nv): sums at k = m_free
-    c0 = (base - v_lim)[:, None, None]
-    d3 = dv[:, None, None]
-    vl = v_lim[:, None, None]
+    c0 = base - v_lim  # shape=(nv,)
+    frozen_x = c0[:, None] * at_lim[0].T + dv[:, None] * at_lim[2].T  # shape=(nv, nw)
+    frozen_y = c0[:, None] * at_lim[1].T + dv[:, None] * at_lim[3].T
+    c0, d3, vl = c0[:, None, None], dv[:, None, None], v_lim[:, None, None]
     before = jnp.asarray(m[None, None, :]) <= m_free[:, None, None]  # shape=(nv, 1, T)
-    frozen_x = c0[..., 0] * at_lim[0].T + d3[..., 0] * at_lim[2].T  # shape=(nv, nw)
-    frozen_y = c0[..., 0] * at_lim[1].T + d3[..., 0] * at_lim[3].T
     px = pose[0] + vl * sums[0][None] + jnp.where(before, c0 * sums[0][None] + d3 * sums[2][None],
                                                   frozen_x[..., None])
     py = pose[1] + vl * sums[1][None] + jnp.where(before, c0 * sums[1][None] + d3 * sums[3][None],
                                                   frozen_y[..., None])
-    v_end = jnp.clip(linear[:, -1], config.v_min, config.v_max)
-    speeds = jnp.where(jnp.asarray(m[None, :]) <= m_free[:, None], linear, v_lim[:, None])
+    speeds = jnp.where(before[:, 0, :], linear, v_lim[:, None])  # shape=(nv, T), m/s
     travelled = jnp.concatenate([jnp.zeros((vs.shape[0], 1), jnp.float32),
                                  jnp.cumsum(jnp.abs(speeds) * dt, axis=-1)], axis=-1)
-    return CandidatePaths(vs, ws, px, py, theta, v_end, travelled)
+    return CandidatePaths(vs, ws, px, py, theta, speeds[:, -1], travelled)
 
 
 def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
@@ -582,7 +580,7 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
         can_brake = jnp.where(hit, v * v <= 2.0 * config.a_max * d_c, True)
     first_clear = clear_steps > 0  # the first sample (t = dt) keeps the static margin
     # The velocity term's speed: the rollout's last period's (the candidate's own when held).
-    v_end = v if config.rollout == "constant" else jnp.repeat(paths.v_end, nw)
+    v_end = jnp.repeat(paths.v_end, nw)
     static_ok = can_brake & first_clear
     admissible = static_ok & (min_o >= m_o)
 

@@ -462,6 +462,8 @@ def dwa_config_for(planner: str, overrides=()) -> DWAConfig:
         raise ConfigError(f"unknown DWA option; known: "
                           f"{', '.join(f.name for f in dataclasses.fields(DWAConfig))}",
                           field=unknown[0])
+    if "max_obstacles" in overrides:  # episode_configs pads to the scenarios' obstacles
+        raise ConfigError("is set by the scenarios' obstacles", field="max_obstacles")
     return dataclasses.replace(base, **overrides) if overrides else base
 
 

@@ -361,19 +361,12 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
 def _parse_dwa(v: _Validator, t, planner: str) -> tuple[tuple[str, Any], ...]:
     """``[planner.dwa]``: DWAConfig fields (static: each value compiles its own program), checked
     by building the configuration (errors name ``planner.dwa.<field>``)."""
-    import dataclasses
-
-    from jaxnav.dwa import DWAConfig
     from jaxnav.sim.api import dwa_config_for
     v.table(t, "planner.dwa")
-    names = {f.name for f in dataclasses.fields(DWAConfig)}
-    v.keys(t, "planner.dwa", names - {"max_obstacles"})  # padding follows the scenarios
     try:
         built = dwa_config_for(planner, t)
     except ConfigError as e:
         v.fail(e.problem, f"planner.dwa.{e.field}" if e.field else "planner.dwa")
-    except TypeError as e:
-        v.fail(str(e), "planner.dwa")
     # the values as the configuration holds them (25 and 25.0 for a float field: one hash)
     return tuple(sorted((k, getattr(built, k)) for k in t))
 
