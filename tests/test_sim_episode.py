@@ -26,6 +26,7 @@ from jaxnav.sim.episode import (
     run_episode_jit,
     sim_step,
     simulate_batch_jit,
+    visible_target,
     simulate_sweep_jit,
 )
 from jaxnav.sim.examples import corridor, room_scenarios
@@ -364,6 +365,48 @@ def test_key_node_following_turns_the_corner():
     assert out.min_static_clearance > 0.0
     direct = SimOptions(controller=pursue(lambda local, goal: goal))
     assert run_one(scn, route, max_steps=400, options=direct).reason == COLLISION
+
+
+def test_visible_target_is_the_farthest_carrot_in_line_of_sight():
+    # A 2 m pallet between the robot and most of its route, which runs up the line x = 7 m. The
+    # carrots at 1, 0.75, 0.5 of a 3.2 m lookahead are hidden behind the pallet's corner; the
+    # one at 0.25 is not. An independent check (exact segment-to-square distances) agrees.
+    from jaxnav.dwa import static_world_from_grid
+    from jaxnav.geometry import segment_distance_to_squares
+    occ = np.zeros((40, 40), bool)
+    occ[12:14, 12:20] = True  # x in [3, 5] m, y in [3, 3.5] m
+    grid = Grid(occ, 0.25)
+    world = static_world_from_grid(grid, subdivide=5)
+    nodes = jnp.array([[7.0, 0.5], [7.0, 0.5]], jnp.float32)
+    origin = jnp.array([7.0, 6.0], jnp.float32)
+    xy = jnp.array([4.0, 4.2], jnp.float32)
+    r = 0.3
+
+    def target(lookahead):
+        return np.asarray(visible_target(xy, nodes, jnp.int32(1), jnp.int32(0), origin,
+                                         jnp.float32(lookahead), world, r))
+
+    got = target(3.2)
+    np.testing.assert_allclose(got, [7.0, 3.4], atol=1e-5)
+    for y, ok in ((1.0, False), (1.8, False), (2.6, False), (3.4, True)):
+        assert (segment_distance_to_squares(grid, (4.0, 4.2), (7.0, y), 1.0) >= r) == ok, y
+    # Nothing in the way: the full carrot.
+    np.testing.assert_allclose(target(1.0), [7.0, 3.2], atol=1e-5)
+    # Nothing in sight at all (the robot boxed in, 0.45 m from the nearest wall): the full
+    # carrot too.
+    boxed = occ.copy()
+    boxed[14:20, 13] = boxed[14:20, 19] = boxed[14, 13:20] = boxed[19, 13:20] = True
+    world_boxed = static_world_from_grid(Grid(boxed, 0.25), subdivide=5)
+    far = visible_target(xy, nodes, jnp.int32(1), jnp.int32(0), origin, jnp.float32(3.2),
+                         world_boxed, r)
+    np.testing.assert_allclose(np.asarray(far), [7.0, 1.0], atol=1e-5)
+
+
+def test_stall_retarget_option_is_checked():
+    for bad in (-1.0, float("nan"), True, "2"):
+        with pytest.raises(ConfigError, match="stall_retarget_s"):
+            SimOptions(stall_retarget_s=bad)
+    assert SimOptions(stall_retarget_s=None).stall_retarget_s is None
 
 
 def test_key_node_advance_rule():

@@ -17,7 +17,12 @@ One control step (period ``config.dt``), in order:
    speed_limit=...)``, ``target`` the carrot ``params.lookahead + |v| * horizon`` m along the
    route towards the current key node (:func:`route_target`; the key node itself with
    ``lookahead = 0``): beyond where the rollouts end, since the heading term measures the
-   bearing from a rollout's end and a carrot inside the rollouts' reach would read as behind; the improved DWA (``config.heading_to_key_node``) gets the approach speed
+   bearing from a rollout's end and a carrot inside the rollouts' reach would read as behind.
+   Once the robot has made no progress for ``SimOptions.stall_retarget_s`` seconds, the target
+   is instead the farthest of a few shorter carrots that it sees in a straight line
+   (:func:`visible_target`): a robot pushed off its route with its carrot behind a pallet goes
+   round the pallet instead of standing before it. The improved DWA
+   (``config.heading_to_key_node``) gets the approach speed
    to the current key node where the route turns there
    (:func:`jaxnav.dwa.scoring.approach_speed`); controllers without a ``speed_limit`` argument
    are called with the seven positional ones.
@@ -95,13 +100,22 @@ class SimOptions:
     controller: Callable | None = None  # same signature as jaxnav.dwa.dwa_step; None = dwa_step
     line_of_sight: bool = True  # key-node rule (c): advance when the next node is in sight
     los_samples: int = 48  # points on the robot -> next-node segment for that test
+    # s without progress after which the heading target is the farthest carrot in line of sight
+    # (step 3 of the module docstring; None = never)
+    stall_retarget_s: float | None = 2.0
+    retarget_samples: int = 32  # points on each robot -> carrot segment for that test
 
     def __post_init__(self):
         for name in ("stuck_window_s", "stuck_progress_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ConfigError(f"must be a finite number >= 0, got {v!r}", field=name)
-        for name in ("key_node_advances", "block_steps", "los_samples"):
+        v = self.stall_retarget_s
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                              or not math.isfinite(v) or v < 0):
+            raise ConfigError(f"must be a finite number >= 0 or None, got {v!r}",
+                              field="stall_retarget_s")
+        for name in ("key_node_advances", "block_steps", "los_samples", "retarget_samples"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ConfigError(f"must be a positive integer, got {v!r}", field=name)
@@ -401,6 +415,39 @@ def route_target(xy, nodes, n, index, origin, lookahead) -> jax.Array:
     return jnp.where(lookahead > 0, carrot, node).astype(jnp.float32)
 
 
+#: Fractions of the lookahead tried by :func:`visible_target`, farthest first; the last, 0, is
+#: the robot's projection onto the route (a hair along it, so that it has a direction).
+RETARGET_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
+
+
+def visible_target(xy, nodes, n, index, origin, lookahead, world: StaticWorld, radius,
+                   samples: int = 32) -> jax.Array:
+    """The farthest of the carrots at :data:`RETARGET_FRACTIONS` of ``lookahead`` (m) along
+    the route (:func:`route_target`) that the robot can drive to in a straight line: the robot
+    disc of ``radius`` (m), placed at ``samples`` evenly spaced points of the segment from ``xy``
+    to it, clears the static map (the distance-field bound of
+    :func:`jaxnav.dwa.scoring.static_clearance`). None in sight: the full carrot. Shape=(2,), m.
+
+    A robot pushed off its route (by an obstacle it let pass) can stall with its carrot behind
+    a pallet: heading for it is blocked, turning away scores worse, and it stands or circles.
+    Aiming for the farthest route point it can see leads it around the pallet and back onto the
+    route.
+    """
+    from jaxnav.dwa.scoring import static_clearance
+    fr = jnp.asarray(RETARGET_FRACTIONS, jnp.float32)
+    lengths = jnp.maximum(lookahead * fr, 1e-3)
+    carrots = jax.vmap(lambda L: route_target(xy, nodes, n, index, origin, L))(lengths)
+    f = jnp.asarray((np.arange(samples, dtype=np.float32) + 1.0) / samples)  # shape=(S,)
+    px = xy[0] + f[None, :] * (carrots[:, 0:1] - xy[0])  # shape=(C, S)
+    py = xy[1] + f[None, :] * (carrots[:, 1:2] - xy[1])
+    # A robot already closer than its radius to the map (the bound's error by a wall) asks that
+    # the segment come no closer than it is now, less a centimetre of that error.
+    here = static_clearance(xy[0:1], xy[1:2], world)[0]
+    need = jnp.minimum(radius, here - 0.01)
+    clear = jnp.min(static_clearance(px, py, world), axis=1) >= need  # shape=(C,)
+    return jnp.where(jnp.any(clear), carrots[jnp.argmax(clear)], carrots[0])
+
+
 def approach_speed(pose, nodes, n, index, params: DWAParams, config: DWAConfig,
                    origin=None, obstacles=None, velocity=None) -> jax.Array:
     """The improved DWA's reference speed (m/s, shape ()): how fast the robot at ``pose`` (3,)
@@ -562,8 +609,14 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     sensed = sense(episode.tracks, t, xy, config.sensor_range)
     # The carrot stays beyond the rollouts' ends (the heading term looks back from there).
     ahead = params.lookahead + jnp.abs(carry.robot.velocity[0]) * (config.horizon * dt)
-    target = route_target(xy, nodes, n, i, carry.route_origin,
-                          jnp.where(params.lookahead > 0, ahead, 0.0))
+    lookahead = jnp.where(params.lookahead > 0, ahead, 0.0)
+    target = route_target(xy, nodes, n, i, carry.route_origin, lookahead)
+    if options.stall_retarget_s is not None:
+        # Only with a carrot (lookahead > 0): the paper's rule (the key node itself) is kept.
+        stalled = (t - carry.last_progress_t >= options.stall_retarget_s) & (lookahead > 0)
+        seen = visible_target(xy, nodes, n, i, carry.route_origin, lookahead, episode.world,
+                              config.robot_radius, options.retarget_samples)
+        target = jnp.where(stalled, seen, target)
     if config.heading_to_key_node and _takes_speed_limit(controller):
         limit = approach_speed(pose, nodes, n, i, params, config, carry.route_origin, sensed,
                                carry.robot.velocity)
