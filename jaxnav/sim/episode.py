@@ -418,6 +418,10 @@ def route_target(xy, nodes, n, index, origin, lookahead) -> jax.Array:
 #: Fractions of the lookahead tried by :func:`visible_target`, farthest first; the last, 0, is
 #: the robot's projection onto the route (a hair along it, so that it has a direction).
 RETARGET_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
+#: How much (m) a segment's clearance bound may fall short of the robot radius (or, by a wall, of
+#: the robot's own bound) and still count as in sight: about the bound's error on 5 cm sub-cells.
+#: A heading target needs a way the DWA can drive, not a proof of one.
+RETARGET_TOLERANCE = 0.03
 
 
 def visible_target(xy, nodes, n, index, origin, lookahead, world: StaticWorld, radius,
@@ -425,8 +429,9 @@ def visible_target(xy, nodes, n, index, origin, lookahead, world: StaticWorld, r
     """The farthest of the carrots at :data:`RETARGET_FRACTIONS` of ``lookahead`` (m) along
     the route (:func:`route_target`) that the robot can drive to in a straight line: the robot
     disc of ``radius`` (m), placed at ``samples`` evenly spaced points of the segment from ``xy``
-    to it, clears the static map (the distance-field bound of
-    :func:`jaxnav.dwa.scoring.static_clearance`). None in sight: the full carrot. Shape=(2,), m.
+    to it, clears the static map by the distance-field bound of
+    :func:`jaxnav.dwa.scoring.static_clearance`, to within :data:`RETARGET_TOLERANCE` of
+    ``min(radius, the robot's own bound)``. None in sight: the full carrot. Shape=(2,), m.
 
     A robot pushed off its route (by an obstacle it let pass) can stall with its carrot behind
     a pallet: heading for it is blocked, turning away scores worse, and it stands or circles.
@@ -440,10 +445,8 @@ def visible_target(xy, nodes, n, index, origin, lookahead, world: StaticWorld, r
     f = jnp.asarray((np.arange(samples, dtype=np.float32) + 1.0) / samples)  # shape=(S,)
     px = xy[0] + f[None, :] * (carrots[:, 0:1] - xy[0])  # shape=(C, S)
     py = xy[1] + f[None, :] * (carrots[:, 1:2] - xy[1])
-    # A robot already closer than its radius to the map (the bound's error by a wall) asks that
-    # the segment come no closer than it is now, less a centimetre of that error.
     here = static_clearance(xy[0:1], xy[1:2], world)[0]
-    need = jnp.minimum(radius, here - 0.01)
+    need = jnp.minimum(radius, here) - RETARGET_TOLERANCE
     clear = jnp.min(static_clearance(px, py, world), axis=1) >= need  # shape=(C,)
     return jnp.where(jnp.any(clear), carrots[jnp.argmax(clear)], carrots[0])
 
