@@ -502,12 +502,11 @@ class SimEvaluator:
         return 1 << 20
 
     def prepare(self, cfg) -> Prepared:
-        from jaxnav.sim.api import episode_configs, episode_shapes
+        from jaxnav.sim.api import dwa_config_for, episode_configs, episode_shapes
         from jaxnav.sim.episode import steps_for
         from jaxnav.sweep.space import parameter_points
         scenarios, seeds = load_scenarios(cfg)
-        from jaxnav.sim.api import dwa_config_for
-        base = dwa_config_for(cfg.planner, getattr(cfg, "dwa", ()))
+        base = dwa_config_for(cfg.planner, cfg.dwa)
         configs = episode_configs(scenarios, base)
         shapes = episode_shapes(scenarios, [None] * len(scenarios))
         max_steps = steps_for(scenarios, base.dt, multiple=50)
