@@ -114,3 +114,41 @@ def test_dynamic_window_clipped_by_limits_and_single_sample():
     b = window_bounds(jnp.array([5.0, -3.0]), cfg)
     assert float(b.v_lo) == float(b.v_hi) == cfg.v_max
     assert float(b.omega_lo) == float(b.omega_hi) == np.float32(-cfg.omega_max)
+
+
+def test_small_angle_polynomials_match_float64_trigonometry():
+    from jaxnav.dwa.dynamics import SMALL_ANGLE, small_angle_sin_cos
+    u = np.linspace(-SMALL_ANGLE, SMALL_ANGLE, 20001)
+    k, s, c = (np.asarray(a, np.float64) for a in small_angle_sin_cos(jnp.asarray(u, jnp.float32)))
+    u32 = u.astype(np.float32).astype(np.float64)  # the argument the polynomials saw
+    safe = np.where(u32 == 0, 1.0, u32)
+    np.testing.assert_allclose(k, np.where(u32 == 0, 1.0, np.sin(u32) / safe), rtol=0, atol=2e-7)
+    np.testing.assert_allclose(s, np.sin(u32), rtol=0, atol=2e-7)
+    np.testing.assert_allclose(c, np.cos(u32), rtol=0, atol=2e-7)
+    g = jax.grad(lambda x: sum(small_angle_sin_cos(x)))(jnp.float32(0.0))
+    assert float(g) == pytest.approx(1.0)  # d/du (sinc + sin + cos) at 0 = 0 + 1 - 0
+
+
+@pytest.mark.parametrize("theta", [0.0, 2.9, -1.7])
+def test_chord_and_arc_end_with_the_small_angle_bound_equal_the_trigonometric_ones(theta):
+    from jaxnav.dwa.dynamics import arc_end, chord_xy
+    cfg = DWAConfig()
+    w = jnp.asarray(np.linspace(-cfg.omega_max, cfg.omega_max, 21), jnp.float32)
+    t = jnp.asarray(0.1 * np.arange(1, 31), jnp.float32)
+    bound = 0.5 * cfg.omega_max * 3.0
+    fast = chord_xy(jnp.float32(theta), w, t, bound)
+    exact = chord_xy(jnp.float32(theta), w, t)
+    for a, b in zip(fast, exact):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-6)
+    # float64 reference: t sinc(w t / 2) (cos, sin)(theta + w t / 2)
+    wd, td = np.asarray(w, np.float64)[:, None], np.asarray(t, np.float64)[None, :]
+    h = wd * td / 2
+    k = td * np.where(h == 0, 1.0, np.sin(h) / np.where(h == 0, 1.0, h))
+    np.testing.assert_allclose(np.asarray(fast[0]), k * np.cos(theta + h), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(fast[1]), k * np.sin(theta + h), atol=1e-6)
+    for b in (bound, None):
+        cx, cy, ce, se = (np.asarray(a) for a in arc_end(jnp.float32(theta), w, 3.0, b))
+        np.testing.assert_allclose(cx, np.asarray(fast[0])[:, -1], atol=1e-6)
+        np.testing.assert_allclose(cy, np.asarray(fast[1])[:, -1], atol=1e-6)
+        np.testing.assert_allclose(ce, np.cos(theta + 3.0 * wd[:, 0]), atol=1e-6)
+        np.testing.assert_allclose(se, np.sin(theta + 3.0 * wd[:, 0]), atol=1e-6)

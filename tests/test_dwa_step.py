@@ -702,3 +702,23 @@ def test_obstacle_contact_anywhere_in_the_horizon_is_inadmissible():
     assert straight.any() and not adm[straight].any()
     ref = ref_step(DWAParams.default().to_dict(), cfg, case)
     np.testing.assert_array_equal(adm, ref["admissible"])
+
+
+def test_abs_angle_between_matches_numpy():
+    from jaxnav.dwa.scoring import abs_angle_between
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(20000, 2)) * rng.choice([1e-3, 1.0, 30.0], size=(20000, 1))
+    b = rng.normal(size=(20000, 2)) * rng.choice([1e-3, 1.0, 30.0], size=(20000, 1))
+    # parallel, antiparallel, perpendicular and equal-|component| cases
+    b[:8] = [a[0], -a[1], [-a[2, 1], a[2, 0]], [a[3, 1], -a[3, 0]], 2 * a[4], [1, 1], [-1, 1],
+             [1, -1]]
+    a[5:8] = [1.0, 0.0]
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    got = np.asarray(abs_angle_between(*(jnp.asarray(x) for x in (a32[:, 0], a32[:, 1],
+                                                                   b32[:, 0], b32[:, 1]))))
+    a64, b64 = a32.astype(np.float64), b32.astype(np.float64)
+    ref = np.abs(np.angle((b64[:, 0] + 1j * b64[:, 1]) / (a64[:, 0] + 1j * a64[:, 1])))
+    np.testing.assert_allclose(got, ref, rtol=0, atol=5e-7)
+    zero = np.asarray(abs_angle_between(jnp.float32(1.0), jnp.float32(0.0), jnp.float32(0.0),
+                                        jnp.float32(0.0)))
+    assert zero == 0.0

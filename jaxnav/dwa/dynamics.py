@@ -57,7 +57,36 @@ def sinc(u: jax.Array) -> jax.Array:
     return sinc_with_sin(u, jnp.where(small, 0.0, jnp.sin(u_safe)))
 
 
-def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array) -> tuple[jax.Array, jax.Array]:
+#: Largest |u| (rad) for which :func:`small_angle_sin_cos` is used: its Taylor polynomials err
+#: by less than 1e-8 there (the first dropped terms are u^12/13! and u^12/12!).
+SMALL_ANGLE = 1.0
+# Taylor coefficients in z = u^2: sin(u)/u = sum (-z)^k / (2k+1)!, cos(u) = sum (-z)^k / (2k)!.
+_SINC_COEF = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(6))
+_COS_COEF = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(6))
+
+
+def _horner(z, coef):
+    out = coef[-1]
+    for c in coef[-2::-1]:
+        out = out * z + c
+    return out
+
+
+def small_angle_sin_cos(u: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(sin(u) / u, sin(u), cos(u))`` for ``|u| <=`` :data:`SMALL_ANGLE`, by their Taylor
+    polynomials: multiply-adds only, no division and no branch, smooth (finite gradients at 0).
+
+    XLA's CPU ``sin``/``cos`` take about 3.5 ns per element pair against about 1 ns for these
+    (``jaxnav bench dwa``'s rollouts need one pair per (turn rate, sample)); outside the range
+    use :func:`sinc` and ``jnp.sin``/``jnp.cos``.
+    """
+    z = u * u
+    k = _horner(z, _SINC_COEF)
+    return k, u * k, _horner(z, _COS_COEF)
+
+
+def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array,
+             max_half_angle: float | None = None) -> tuple[jax.Array, jax.Array]:
     """Displacement per unit linear speed, as separate x and y arrays.
 
     ``t * sinc(omega t / 2) * (cos, sin)(theta + omega t / 2)`` for ``theta`` shape=() rad,
@@ -65,15 +94,43 @@ def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array) -> tuple[jax.
     m per (m/s): the position after time ``t`` at speed ``v`` is ``xy + v * chord``. Factoring ``v``
     out lets the DWA evaluate the trigonometry once per ``(omega, t)`` and reuse it for every
     sampled ``v``; keeping x and y apart keeps the per-point loads contiguous.
+
+    ``max_half_angle`` (static, rad): a bound on ``|omega t| / 2`` known to the caller (the DWA's
+    ``omega_max * horizon * dt / 2``); at most :data:`SMALL_ANGLE`, the half-angle's sine and
+    cosine come from :func:`small_angle_sin_cos` instead of ``jnp.sin``/``jnp.cos``.
     """
     omega = jnp.asarray(omega, jnp.float32)
     times = jnp.asarray(times, jnp.float32).reshape((1,) * omega.ndim + (-1,))
     half = 0.5 * omega[..., None] * times  # shape=S+(T,), rad
-    s, c = jnp.sin(half), jnp.cos(half)
-    k = times * sinc_with_sin(half, s)  # shape=S+(T,), s
+    if max_half_angle is not None and max_half_angle <= SMALL_ANGLE:
+        sinc_half, s, c = small_angle_sin_cos(half)
+    else:
+        s, c = jnp.sin(half), jnp.cos(half)
+        sinc_half = sinc_with_sin(half, s)
+    k = times * sinc_half  # shape=S+(T,), s
     ct, st = jnp.cos(theta), jnp.sin(theta)
     # cos/sin(theta + half) by the addition formulas: two transcendentals per (omega, t), not four.
     return k * (ct * c - st * s), k * (st * c + ct * s)
+
+
+def arc_end(theta: jax.Array, omega: jax.Array, t: float, max_half_angle: float | None = None
+            ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """Where constant-``omega`` arcs end after time ``t`` (s, static): the chord per unit speed
+    ``(cx, cy)`` (m per m/s; the same values as :func:`chord_xy` at ``t``) and the cosine and sine
+    of the end heading ``theta + omega t``. ``omega``: any shape, rad/s; ``max_half_angle`` as in
+    :func:`chord_xy` (within :data:`SMALL_ANGLE`, multiply-adds only: the double-angle formulas
+    on the half-angle polynomials). Returns four arrays of ``omega``'s shape."""
+    omega = jnp.asarray(omega, jnp.float32)
+    cx, cy = chord_xy(theta, omega, jnp.full((1,), t, jnp.float32), max_half_angle)
+    if max_half_angle is not None and max_half_angle <= SMALL_ANGLE:
+        _, s, c = small_angle_sin_cos(0.5 * omega * jnp.float32(t))
+        cos_turn, sin_turn = c * c - s * s, 2.0 * s * c
+        ct, st = jnp.cos(theta), jnp.sin(theta)
+        cos_end, sin_end = ct * cos_turn - st * sin_turn, st * cos_turn + ct * sin_turn
+    else:
+        end = theta + omega * jnp.float32(t)
+        cos_end, sin_end = jnp.cos(end), jnp.sin(end)
+    return cx[..., 0], cy[..., 0], cos_end, sin_end
 
 
 def chord_factors(theta: jax.Array, omega: jax.Array, times: jax.Array) -> jax.Array:

@@ -98,7 +98,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.dwa.dynamics import chord_xy, ramp_chords, wrap_angle
+from jaxnav.dwa.dynamics import arc_end, chord_xy, ramp_chords, wrap_angle
 from jaxnav.dwa.types import DWAConfig, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import window_axes
 
@@ -337,19 +337,58 @@ def scaled_alpha(params: DWAParams, config: DWAConfig, density: jax.Array) -> ja
 
 
 # ---------------------------------------------------------------------------------- terms
+# atan(r) = r * P(r^2) on [0, 1]: a degree-17 odd polynomial fitted here (least squares with
+# Lawson's minimax reweighting); it errs by < 1e-7 rad evaluated in float32, about one ulp of
+# pi / 4.
+_ATAN_COEF = (0.99999989, -0.33332597, 0.19985907, -0.14161229, 0.10498946, -0.07234858,
+              0.03978123, -0.01440136, 0.00245673)
+
+
+def abs_angle_between(ax, ay, bx, by) -> jax.Array:
+    """``|angle|`` (rad, in [0, pi]) between the vectors ``(ax, ay)`` and ``(bx, by)`` (arrays
+    that broadcast); 0 when either is zero.
+
+    ``atan2(|a x b|, a . b)`` with the arctangent reduced to [0, 1] and taken from a polynomial
+    (:data:`_ATAN_COEF`, < 1e-7 rad): XLA's CPU ``atan2`` is scalar code, about 18 ns per element
+    against 1-2 ns for this, and the DWA needs one per candidate. Smooth except where the
+    vectors are parallel or a vector is zero (as ``atan2`` itself).
+    """
+    cross = jnp.abs(ax * by - ay * bx)
+    dot = ax * bx + ay * by
+    adot = jnp.abs(dot)
+    swap = cross > adot
+    hi = jnp.where(swap, cross, adot)
+    lo = jnp.where(swap, adot, cross)
+    r = lo / jnp.where(hi > 0, hi, 1.0)  # in [0, 1]
+    z = r * r
+    p = _ATAN_COEF[-1]
+    for c in _ATAN_COEF[-2::-1]:
+        p = p * z + c
+    t = r * p  # atan(lo / hi) in [0, pi / 4]
+    t = jnp.where(swap, 0.5 * jnp.pi - t, t)  # atan(cross / |dot|) in [0, pi / 2]
+    return jnp.where(dot < 0, jnp.pi - t, t)
+
+
 def heading_term(end_xy: jax.Array, end_theta: jax.Array, target: jax.Array) -> jax.Array:
     """``1 - |angle from end heading to the bearing of target| / pi`` in [0, 1].
 
-    ``end_xy``: shape ``S + (2,)`` m; ``end_theta``: shape ``S`` rad; ``target``: shape=(2,) m. A
-    rollout ending on the target scores 1 (and its gradient stays finite).
+    ``end_xy``: shape ``S + (2,)`` m; ``end_theta``: rad, of a shape that broadcasts against
+    ``S`` without changing rank (e.g. ``(1, nw)`` for ``S = (nv, nw)``: its cosine and sine are
+    then taken once per turn rate); ``target``: shape=(2,) m. A rollout ending on the target
+    scores 1 (and its gradient stays finite).
     """
-    dx = target[0] - end_xy[..., 0]
-    dy = target[1] - end_xy[..., 1]
+    return heading_direction_term(end_xy[..., 0], end_xy[..., 1], jnp.cos(end_theta),
+                                  jnp.sin(end_theta), target)
+
+
+def heading_direction_term(end_x, end_y, cos_end, sin_end, target: jax.Array) -> jax.Array:
+    """:func:`heading_term` from the end positions (m) and the cosine and sine of the end
+    headings, arrays that broadcast together (same rank)."""
+    dx = target[0] - end_x
+    dy = target[1] - end_y
     near = dx * dx + dy * dy < _TINY2
-    # Double where: atan2 never sees (0, 0), whose gradient is NaN.
-    bearing = jnp.arctan2(jnp.where(near, 0.0, dy), jnp.where(near, 1.0, dx))
-    diff = jnp.where(near, 0.0, wrap_angle(bearing - end_theta))
-    return 1.0 - jnp.abs(diff) / jnp.pi
+    angle = abs_angle_between(cos_end, sin_end, jnp.where(near, 1.0, dx), jnp.where(near, 0.0, dy))
+    return 1.0 - jnp.where(near, 0.0, angle) / jnp.pi
 
 
 def velocity_term(v: jax.Array, config: DWAConfig, v_ref=None) -> jax.Array:
@@ -437,6 +476,10 @@ class CandidatePaths(NamedTuple):
     # shape=(nv, T + 1), m: distance driven after k = 0..T periods (ramps only; None when held:
     # then it is |v| k dt)
     travelled: jax.Array | None = None
+    # Held rollouts only (else None): where each turn rate's arc ends, per unit speed, and the
+    # end heading's direction, each shape=(nw,) (:func:`jaxnav.dwa.dynamics.arc_end`): the
+    # heading term reads these instead of the rollouts' strided last samples.
+    end_arc: tuple | None = None
 
 
 def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
@@ -464,12 +507,15 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
     if config.rollout == "constant":
         times = sample_times(dt, steps)
         # The barrier keeps XLA from re-deriving the trigonometry inside the per-point loop.
-        chord = jax.lax.optimization_barrier(jnp.stack(chord_xy(pose[2], ws, times)))
+        # |omega| <= omega_max in the window: the half-turn over the horizon is bounded statically.
+        max_half = 0.5 * config.omega_max * steps * dt
+        chord = jax.lax.optimization_barrier(jnp.stack(chord_xy(pose[2], ws, times, max_half)))
         v3 = vs[:, None, None]
         px = pose[0] + v3 * chord[0][None]  # shape=(nv, nw, T), m
         py = pose[1] + v3 * chord[1][None]
         theta = pose[2] + ws[:, None] * times[None, :]
-        return CandidatePaths(vs, ws, px, py, theta, vs)
+        end_arc = arc_end(pose[2], ws, float(steps * dt), max_half)
+        return CandidatePaths(vs, ws, px, py, theta, vs, end_arc=end_arc)
     v0 = jnp.asarray(state.velocity[0], jnp.float32)
     w0 = jnp.asarray(state.velocity[1], jnp.float32)
     ramp_v = config.rollout in ("ramp", "ramp_v")
@@ -584,9 +630,15 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     static_ok = can_brake & first_clear
     admissible = static_ok & (min_o >= m_o)
 
-    end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
-    end_theta = jnp.broadcast_to(theta[None, :, -1], (nv, nw))
-    heading = heading_term(end_xy, end_theta, target).reshape(n)
+    if paths.end_arc is not None:
+        # From the arcs' ends (nw values): XLA would otherwise re-derive the rollouts' strided
+        # last samples, and the end headings' trigonometry, in each of the heading's fusions.
+        cx, cy, end_c, end_s = (a[None, :] for a in paths.end_arc)
+        end_x, end_y = pose[0] + vs[:, None] * cx, pose[1] + vs[:, None] * cy
+    else:
+        end_x, end_y = px[:, :, -1], py[:, :, -1]
+        end_c, end_s = jnp.cos(theta[None, :, -1]), jnp.sin(theta[None, :, -1])
+    heading = heading_direction_term(end_x, end_y, end_c, end_s, target).reshape(n)
 
     rollouts = jnp.stack([px, py, jnp.broadcast_to(wrap_angle(theta)[None], (nv, nw, steps))],
                          axis=-1).reshape(n, steps, 3)

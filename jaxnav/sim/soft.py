@@ -218,8 +218,7 @@ def _geometry_for_gradients(config: DWAConfig, state: RobotState, target: jax.Ar
     controls = jnp.stack([jnp.broadcast_to(vs[:, None], (nv, nw)),
                           jnp.broadcast_to(ws[None, :], (nv, nw))], axis=-1).reshape(n, 2)
     end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
-    end_theta = jnp.broadcast_to(paths.theta[None, :, -1], (nv, nw))
-    heading = heading_term(end_xy, end_theta, target).reshape(n)
+    heading = heading_term(end_xy, paths.theta[None, :, -1], target).reshape(n)
     v_end = jnp.repeat(paths.v_end, nw)
     if speed_limit is None:
         velocity = velocity_term(v_end, config)
