@@ -509,13 +509,16 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
         # The barrier keeps XLA from re-deriving the trigonometry inside the per-point loop.
         # |omega| <= omega_max in the window: the half-turn over the horizon is bounded statically.
         max_half = 0.5 * config.omega_max * steps * dt
-        chord = jax.lax.optimization_barrier(jnp.stack(chord_xy(pose[2], ws, times, max_half)))
+        # The arcs' ends go through the same barrier: the heading term's fusions then read four
+        # (nw,) arrays instead of re-deriving them (with the pose's sine and cosine) each.
+        chord, end_arc = jax.lax.optimization_barrier(
+            (jnp.stack(chord_xy(pose[2], ws, times, max_half)),
+             jnp.stack(arc_end(pose[2], ws, float(steps * dt), max_half))))
         v3 = vs[:, None, None]
         px = pose[0] + v3 * chord[0][None]  # shape=(nv, nw, T), m
         py = pose[1] + v3 * chord[1][None]
         theta = pose[2] + ws[:, None] * times[None, :]
-        end_arc = arc_end(pose[2], ws, float(steps * dt), max_half)
-        return CandidatePaths(vs, ws, px, py, theta, vs, end_arc=end_arc)
+        return CandidatePaths(vs, ws, px, py, theta, vs, end_arc=tuple(end_arc))
     v0 = jnp.asarray(state.velocity[0], jnp.float32)
     w0 = jnp.asarray(state.velocity[1], jnp.float32)
     ramp_v = config.rollout in ("ramp", "ramp_v")
