@@ -513,7 +513,8 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
         # (nw,) arrays instead of re-deriving them (with the pose's sine and cosine) each.
         chord, end_arc = jax.lax.optimization_barrier(
             (jnp.stack(chord_xy(pose[2], ws, times, max_half)),
-             jnp.stack(arc_end(pose[2], ws, float(steps * dt), max_half))))
+             jnp.stack(arc_end(pose[2], ws, float(np.float32(dt) * np.float32(steps)),
+                               max_half))))
         v3 = vs[:, None, None]
         px = pose[0] + v3 * chord[0][None]  # shape=(nv, nw, T), m
         py = pose[1] + v3 * chord[1][None]
@@ -606,11 +607,19 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
                       jnp.minimum(a[2], b[2])), (2,))
     min_s = min_s.reshape(n)
     min_o = min_o.reshape(n)
+    if paths.end_arc is not None:
+        # From the arcs' ends (nw values): XLA would otherwise re-derive the rollouts' strided
+        # last samples, and the end headings' trigonometry, in each fusion that reads them.
+        cx, cy, end_c, end_s = (a[None, :] for a in paths.end_arc)
+        end_x, end_y = pose[0] + vs[:, None] * cx, pose[1] + vs[:, None] * cy
+    else:
+        end_x, end_y = px[:, :, -1], py[:, :, -1]
+        end_c, end_s = jnp.cos(theta[None, :, -1]), jnp.sin(theta[None, :, -1])
     if config.dwell_horizon > 0:
         # Where a rollout ends the robot may have to stand: it must not be in the way of what
         # an obstacle sweeps over the next dwell_horizon seconds (one capsule per obstacle).
         t_end = float(steps * dt)
-        dwell = dwell_clearance(px[:, :, -1], py[:, :, -1], t_end, t_end + config.dwell_horizon,
+        dwell = dwell_clearance(end_x, end_y, t_end, t_end + config.dwell_horizon,
                                 obstacles, config.predict_obstacles).reshape(n) \
             - (config.obstacle_margin + r)
         min_o = _select_min(min_o, dwell)
@@ -633,14 +642,6 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     static_ok = can_brake & first_clear
     admissible = static_ok & (min_o >= m_o)
 
-    if paths.end_arc is not None:
-        # From the arcs' ends (nw values): XLA would otherwise re-derive the rollouts' strided
-        # last samples, and the end headings' trigonometry, in each of the heading's fusions.
-        cx, cy, end_c, end_s = (a[None, :] for a in paths.end_arc)
-        end_x, end_y = pose[0] + vs[:, None] * cx, pose[1] + vs[:, None] * cy
-    else:
-        end_x, end_y = px[:, :, -1], py[:, :, -1]
-        end_c, end_s = jnp.cos(theta[None, :, -1]), jnp.sin(theta[None, :, -1])
     heading = heading_direction_term(end_x, end_y, end_c, end_s, target).reshape(n)
 
     rollouts = jnp.stack([px, py, jnp.broadcast_to(wrap_angle(theta)[None], (nv, nw, steps))],
