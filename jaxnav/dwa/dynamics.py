@@ -65,7 +65,8 @@ _SINC_COEF = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(6))
 _COS_COEF = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(6))
 
 
-def _horner(z, coef):
+def horner(z, coef):
+    """``sum(coef[k] * z**k)`` by Horner's rule (``coef`` lowest order first, Python floats)."""
     out = coef[-1]
     for c in coef[-2::-1]:
         out = out * z + c
@@ -81,8 +82,22 @@ def small_angle_sin_cos(u: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     use :func:`sinc` and ``jnp.sin``/``jnp.cos``.
     """
     z = u * u
-    k = _horner(z, _SINC_COEF)
-    return k, u * k, _horner(z, _COS_COEF)
+    k = horner(z, _SINC_COEF)
+    return k, u * k, horner(z, _COS_COEF)
+
+
+def _polynomial(max_half_angle: float | None) -> bool:
+    """Whether a static half-turn bound allows :func:`small_angle_sin_cos`."""
+    return max_half_angle is not None and max_half_angle <= SMALL_ANGLE
+
+
+def _half_turn(half: jax.Array, max_half_angle: float | None):
+    """``(sin(u) / u, sin(u), cos(u))`` of half-turn angles ``u``: the polynomials when the
+    static bound allows (:func:`small_angle_sin_cos`), else ``jnp.sin``/``jnp.cos``."""
+    if _polynomial(max_half_angle):
+        return small_angle_sin_cos(half)
+    s = jnp.sin(half)
+    return sinc_with_sin(half, s), s, jnp.cos(half)
 
 
 def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array,
@@ -102,11 +117,7 @@ def chord_xy(theta: jax.Array, omega: jax.Array, times: jax.Array,
     omega = jnp.asarray(omega, jnp.float32)
     times = jnp.asarray(times, jnp.float32).reshape((1,) * omega.ndim + (-1,))
     half = 0.5 * omega[..., None] * times  # shape=S+(T,), rad
-    if max_half_angle is not None and max_half_angle <= SMALL_ANGLE:
-        sinc_half, s, c = small_angle_sin_cos(half)
-    else:
-        s, c = jnp.sin(half), jnp.cos(half)
-        sinc_half = sinc_with_sin(half, s)
+    sinc_half, s, c = _half_turn(half, max_half_angle)
     k = times * sinc_half  # shape=S+(T,), s
     ct, st = jnp.cos(theta), jnp.sin(theta)
     # cos/sin(theta + half) by the addition formulas: two transcendentals per (omega, t), not four.
@@ -121,16 +132,18 @@ def arc_end(theta: jax.Array, omega: jax.Array, t: float, max_half_angle: float 
     :func:`chord_xy` (within :data:`SMALL_ANGLE`, multiply-adds only: the double-angle formulas
     on the half-angle polynomials). Returns four arrays of ``omega``'s shape."""
     omega = jnp.asarray(omega, jnp.float32)
-    cx, cy = chord_xy(theta, omega, jnp.full((1,), t, jnp.float32), max_half_angle)
-    if max_half_angle is not None and max_half_angle <= SMALL_ANGLE:
-        _, s, c = small_angle_sin_cos(0.5 * omega * jnp.float32(t))
+    tt = jnp.float32(t)
+    half = 0.5 * omega * tt  # as chord_xy computes it, so that the chord is the same bits
+    sinc_half, s, c = _half_turn(half, max_half_angle)
+    k = tt * sinc_half
+    ct, st = jnp.cos(theta), jnp.sin(theta)
+    cx, cy = k * (ct * c - st * s), k * (st * c + ct * s)
+    if _polynomial(max_half_angle):
+        # double-angle formulas on the half-turn: multiply-adds only
         cos_turn, sin_turn = c * c - s * s, 2.0 * s * c
-        ct, st = jnp.cos(theta), jnp.sin(theta)
-        cos_end, sin_end = ct * cos_turn - st * sin_turn, st * cos_turn + ct * sin_turn
-    else:
-        end = theta + omega * jnp.float32(t)
-        cos_end, sin_end = jnp.cos(end), jnp.sin(end)
-    return cx[..., 0], cy[..., 0], cos_end, sin_end
+        return cx, cy, ct * cos_turn - st * sin_turn, st * cos_turn + ct * sin_turn
+    end = theta + omega * tt
+    return cx, cy, jnp.cos(end), jnp.sin(end)
 
 
 def chord_factors(theta: jax.Array, omega: jax.Array, times: jax.Array) -> jax.Array:

@@ -98,7 +98,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxnav.dwa.dynamics import arc_end, chord_xy, ramp_chords, wrap_angle
+from jaxnav.dwa.dynamics import arc_end, chord_xy, horner, ramp_chords, wrap_angle
 from jaxnav.dwa.types import DWAConfig, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import window_axes
 
@@ -360,11 +360,7 @@ def abs_angle_between(ax, ay, bx, by) -> jax.Array:
     hi = jnp.where(swap, cross, adot)
     lo = jnp.where(swap, adot, cross)
     r = lo / jnp.where(hi > 0, hi, 1.0)  # in [0, 1]
-    z = r * r
-    p = _ATAN_COEF[-1]
-    for c in _ATAN_COEF[-2::-1]:
-        p = p * z + c
-    t = r * p  # atan(lo / hi) in [0, pi / 4]
+    t = r * horner(r * r, _ATAN_COEF)  # atan(lo / hi) in [0, pi / 4]
     t = jnp.where(swap, 0.5 * jnp.pi - t, t)  # atan(cross / |dot|) in [0, pi / 2]
     return jnp.where(dot < 0, jnp.pi - t, t)
 
@@ -476,10 +472,10 @@ class CandidatePaths(NamedTuple):
     # shape=(nv, T + 1), m: distance driven after k = 0..T periods (ramps only; None when held:
     # then it is |v| k dt)
     travelled: jax.Array | None = None
-    # Held rollouts only (else None): where each turn rate's arc ends, per unit speed, and the
-    # end heading's direction, each shape=(nw,) (:func:`jaxnav.dwa.dynamics.arc_end`): the
-    # heading term reads these instead of the rollouts' strided last samples.
-    end_arc: tuple | None = None
+    # Held rollouts only (else None): shape=(4, nw), where each turn rate's arc ends per unit
+    # speed (cx, cy) and the end heading's cosine and sine (:func:`jaxnav.dwa.dynamics.arc_end`):
+    # the heading and dwell terms read these instead of the rollouts' strided last samples.
+    end_arc: jax.Array | None = None
 
 
 def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
@@ -519,7 +515,7 @@ def candidate_paths(config: DWAConfig, state: RobotState) -> CandidatePaths:
         px = pose[0] + v3 * chord[0][None]  # shape=(nv, nw, T), m
         py = pose[1] + v3 * chord[1][None]
         theta = pose[2] + ws[:, None] * times[None, :]
-        return CandidatePaths(vs, ws, px, py, theta, vs, end_arc=tuple(end_arc))
+        return CandidatePaths(vs, ws, px, py, theta, vs, end_arc=end_arc)
     v0 = jnp.asarray(state.velocity[0], jnp.float32)
     w0 = jnp.asarray(state.velocity[1], jnp.float32)
     ramp_v = config.rollout in ("ramp", "ramp_v")
