@@ -319,7 +319,11 @@ def cmd_demo(args) -> int:
 # ---------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jaxnav", description="Batch AGV navigation planning: improved A* + DWA, "
-                "vectorised with JAX for parameter sweeps. Run `jaxnav COMMAND --help`.")
+                "vectorised with JAX for parameter sweeps. Run `jaxnav COMMAND --help`.",
+                epilog="Compiled programs are kept in JAX's persistent compilation cache "
+                       "(~/.cache/jaxnav/xla, or $JAXNAV_CACHE_DIR; JAXNAV_CACHE_DIR=off turns "
+                       "it off), so later runs of the same shapes start faster. "
+                       "JAXNAV_DEBUG=1 shows tracebacks of internal errors.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -459,10 +463,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _uses_compilation_cache(args) -> bool:
+    """Every command but ``bench astar`` / ``bench dwa``, which report compile times (a cache hit
+    would make them meaningless); ``bench sweep`` uses it as a sweep does and says whether it
+    started warm."""
+    return not (args.command == "bench" and args.what != "sweep")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if _uses_compilation_cache(args):
+            from jaxnav.cache import enable_compilation_cache
+            enable_compilation_cache()  # JAXNAV_CACHE_DIR=off turns it off
         return int(args.func(args) or 0)
     except JaxnavError as e:
         print(f"jaxnav: error: {e}", file=sys.stderr)

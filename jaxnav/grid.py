@@ -162,6 +162,23 @@ class Grid:
         d.setflags(write=False)
         return d
 
+    def subdivided_distance_field(self, subdivide: int) -> np.ndarray:
+        """:attr:`distance_field` of this map with each cell split into ``subdivide x subdivide``
+        cells of side ``res / subdivide`` (the same blocked set), ``(H*s, W*s)`` float64 metres.
+
+        Equal, bit for bit, to ``Grid(np.repeat(np.repeat(occ, s, 0), s, 1), res / s)
+        .distance_field``, but computed on the coarse cells: the row pass runs once per coarse
+        row, and the column pass takes its minimum over coarse rows (two lower envelopes of
+        ``H + 2`` parabolas, one per side) instead of over fine ones. About half the time at
+        ``s = 5`` (the DWA's worlds of 0.25 m maps); not cached.
+        """
+        s = int(subdivide)
+        if s != subdivide or s < 1:
+            raise ValueError(f"subdivide must be a positive integer, got {subdivide!r}")
+        if s == 1:
+            return np.array(self.distance_field)
+        return _subdivided_square_distance_field(self.occupancy, s) * (self.resolution / s)
+
     @functools.cached_property
     def integral_image(self) -> np.ndarray:
         """Summed-area table of blocked cells, ``(H+1, W+1)`` int64: ``S[y, x]`` counts rows < y, cols < x."""
@@ -280,4 +297,100 @@ def _square_distance_field(blocked):
             half[i] = best
         for y in range(h):
             out[y, x] = math.sqrt(min(f[y], half[y], half[y + 1]))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _parabola_envelope(pos, f, v, z):
+    """Lower envelope of the parabolas ``f[i] + (t - pos[i])^2`` (``pos`` increasing), as in
+    :func:`_square_distance_field`: on return the envelope's sites are ``v[:k + 1]``, site ``v[j]``
+    winning for ``z[j] <= t <= z[j + 1]``."""
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, pos.shape[0]):
+        while True:  # z[0] = -inf ends the loop at k = 0 at the latest
+            p = v[k]
+            sct = ((f[q] + pos[q] * pos[q]) - (f[p] + pos[p] * pos[p])) / (2.0 * (pos[q] - pos[p]))
+            if sct > z[k]:
+                break
+            k -= 1
+        k += 1
+        v[k] = q
+        z[k] = sct
+        z[k + 1] = np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _subdivided_square_distance_field(blocked, s):
+    """Distance in fine cells from each fine cell centre to the nearest blocked square, for the
+    coarse map ``blocked`` (H, W) split into ``s x s`` fine cells, outside blocked: (H*s, W*s).
+
+    Fine units throughout (fine centres at integers), so every squared distance is a sum of
+    two squared half-integers, exact in float64, and the minimum equals that of
+    :func:`_square_distance_field` on the fine map bit for bit. Row pass: the fine column ``xf``
+    in free coarse cell ``X`` of row ``Y`` is ``xf - (s Xl + s - 1/2)`` from the nearest blocked
+    cell ``Xl`` on its left and ``(s Xr - 1/2) - xf`` from ``Xr`` on its right. Column pass: with
+    ``f[Y]`` the squared row-pass value, the fine row ``yf`` of coarse row ``Yc`` has
+    ``min(f[Yc], min_Y f[Y] + (yf - a_Y)^2, min_Y f[Y] + (yf - b_Y)^2)`` for the lower edges
+    ``a_Y = s Y + s - 1/2`` and upper edges ``b_Y = s Y - 1/2``: each envelope also offers the
+    rows on its wrong side, at more than their true cost, so they never win wrongly."""
+    hc, wc = blocked.shape
+    hf, wf = hc * s, wc * s
+    gx = np.zeros((hc + 2, wf), dtype=np.float64)  # rows 0 and hc + 1: the outside, blocked
+    left = np.empty(wc, dtype=np.int64)
+    right = np.empty(wc, dtype=np.int64)
+    for y in range(hc):
+        last = -1
+        for x in range(wc):
+            if blocked[y, x]:
+                last = x
+            left[x] = last
+        last = wc
+        for x in range(wc - 1, -1, -1):
+            if blocked[y, x]:
+                last = x
+            right[x] = last
+        for xf in range(wf):
+            x = xf // s
+            if not blocked[y, x]:
+                dl = float(xf - (s * left[x] + s - 1))
+                dr = float(s * right[x] - xf)
+                gx[y + 1, xf] = min(dl, dr) - 0.5
+    n = hc + 2
+    pa = np.empty(n, dtype=np.float64)
+    pb = np.empty(n, dtype=np.float64)
+    for i in range(n):
+        pa[i] = s * (i - 1) + s - 0.5
+        pb[i] = s * (i - 1) - 0.5
+    f = np.empty(n, dtype=np.float64)
+    va = np.empty(n, dtype=np.int64)
+    za = np.empty(n + 1, dtype=np.float64)
+    vb = np.empty(n, dtype=np.int64)
+    zb = np.empty(n + 1, dtype=np.float64)
+    out = np.empty((hf, wf), dtype=np.float64)
+    for xf in range(wf):
+        for i in range(n):
+            f[i] = gx[i, xf] * gx[i, xf]
+        _parabola_envelope(pa, f, va, za)
+        _parabola_envelope(pb, f, vb, zb)
+        ka = 0
+        kb = 0
+        for yf in range(hf):
+            t = float(yf)
+            while za[ka + 1] < t:
+                ka += 1
+            while zb[kb + 1] < t:
+                kb += 1
+            p = va[ka]
+            best = (t - pa[p]) * (t - pa[p]) + f[p]
+            p = vb[kb]
+            e = (t - pb[p]) * (t - pb[p]) + f[p]
+            if e < best:
+                best = e
+            own = f[yf // s + 1]
+            if own < best:
+                best = own
+            out[yf, xf] = math.sqrt(best)
     return out

@@ -5,6 +5,9 @@ import os
 # Tests run on the CPU, single-threaded XLA per worker: the CI machine has 2 cores.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# In-process CLI calls leave JAX's persistent compilation cache off (tests stay hermetic);
+# tests/test_cache.py turns it on in subprocesses.
+os.environ.setdefault("JAXNAV_CACHE_DIR", "off")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -73,6 +73,22 @@ def test_subdivision_keeps_the_map_and_padding_keeps_the_field():
     assert batch.distance_field.shape == (2, 8, 7) and batch.resolution.shape == (2,)
 
 
+def test_world_field_from_coarse_cells_equals_the_fine_grid_with_any_padding():
+    # whole coarse cells of padding use Grid.subdivided_distance_field, other padding the fine
+    # grid: the same floats either way
+    from jaxnav.dwa.world import _world_grid, static_world_arrays
+    rng = np.random.default_rng(5)
+    for _ in range(25):
+        h, w = (int(v) for v in rng.integers(1, 20, 2))
+        s = int(rng.integers(1, 6))
+        g = Grid(rng.random((h, w)) < rng.uniform(0, 0.5), float(rng.choice([0.25, 1.0])))
+        pad = None if rng.random() < 0.3 else (h * s + int(rng.integers(0, 3)) * s
+                                               + int(rng.integers(0, 2)), w * s)
+        got = static_world_arrays(g, pad, subdivide=s).distance_field
+        want = _world_grid(g, pad, s).distance_field.astype(np.float32)
+        assert got.dtype == np.float32 and np.array_equal(got, want), (h, w, s, pad)
+
+
 def test_local_density_matches_brute_force_and_ignores_padding():
     rng = np.random.default_rng(8)
     occ = rng.random((30, 25)) < 0.3

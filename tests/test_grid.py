@@ -47,6 +47,35 @@ def test_distance_field_is_a_clearance_lower_bound():
         assert b <= np.hypot(dx, dy).min() + 1e-9
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_subdivided_distance_field_matches_brute_force_and_the_fine_grid_bit_for_bit(seed):
+    rng = np.random.default_rng(100 + seed)
+    h, w = rng.integers(1, 14, 2)
+    s = int(rng.integers(2, 6))
+    occ = rng.random((h, w)) < rng.uniform(0, 0.5)
+    g = Grid(occ, 0.25)
+    got = g.subdivided_distance_field(s)
+    fine_occ = np.repeat(np.repeat(occ, s, axis=0), s, axis=1)
+    fine = Grid(fine_occ, 0.25 / s)
+    assert got.shape == (h * s, w * s)
+    # the same floats as the fine grid's own field (what the DWA's worlds used to be built from)
+    assert np.array_equal(got, fine.distance_field)
+    np.testing.assert_allclose(got, _brute_distance(fine_occ, 0.25 / s), atol=1e-12)
+    assert np.array_equal(g.subdivided_distance_field(1), g.distance_field)
+    with pytest.raises(ValueError, match="subdivide"):
+        g.subdivided_distance_field(0)
+
+
+def test_subdivided_distance_field_on_larger_maps_equals_the_fine_grid():
+    # long corridors and open floors (many parabolas per envelope), both cell sizes of the DWA
+    rng = np.random.default_rng(7)
+    for h, w, s, p in ((60, 45, 5, 0.3), (33, 70, 4, 0.05), (50, 50, 3, 0.6)):
+        occ = rng.random((h, w)) < p
+        occ[:, w // 2] = False  # a long free column
+        fine = Grid(np.repeat(np.repeat(occ, s, axis=0), s, axis=1), 1.0 / s)
+        assert np.array_equal(Grid(occ, 1.0).subdivided_distance_field(s), fine.distance_field)
+
+
 def test_obstacle_rate_matches_brute_force():
     rng = np.random.default_rng(0)
     occ = rng.random((20, 30)) < 0.3

@@ -10,6 +10,9 @@ temporary folder, and reports:
 - ``peak_rss_mb``: the peak resident memory of this process (and of its finished children,
   e.g. planning workers), from ``getrusage``;
 - ``load_average``: the machine's load at the end (other work running beside the bench);
+- ``compilation_cache``: JAX's persistent compilation cache folder (the ``jaxnav`` command
+  turns it on; ``JAXNAV_CACHE_DIR=off`` for a cold run) and its entries at the start: with
+  entries there the episode step is loaded, not compiled (about 5 s less);
 - ``profile_s``: wall seconds by part of the simulation (:data:`jaxnav.sweep.evaluate.TIMED_PARTS`:
   global planning, the first block of lane steps with its compilation, the later blocks, the
   episode outputs, and the rows built in a background thread alongside).
@@ -92,6 +95,9 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
     from jaxnav.sweep import run_sweep
     from jaxnav.sweep.evaluate import DEFAULT_LANES, SimEvaluator
 
+    from jaxnav.cache import cache_entries
+    cache_dir = jax.config.jax_compilation_cache_dir
+    cache = {"dir": cache_dir, "entries_at_start": cache_entries(cache_dir)}
     n = episodes or (QUICK_EPISODES if quick else BENCH_EPISODES)
     cfg = bench_config(n, chunk_episodes=chunk_episodes)
     ev = _Timed(SimEvaluator(lanes=lanes or DEFAULT_LANES))
@@ -124,7 +130,17 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip()
                    + f", {os.cpu_count()} CPUs",
         "quick": bool(quick),
+        # JAX's persistent compilation cache (`jaxnav` turns it on): entries_at_start > 0 means
+        # the programs may have been loaded rather than compiled (a warm start)
+        "compilation_cache": cache,
     }
+
+
+def _cache_line(cache: dict) -> str:
+    if not cache.get("dir"):
+        return "off (every program compiled)"
+    n = cache.get("entries_at_start", 0)
+    return f"{cache['dir']} ({'warm: ' + str(n) + ' entries at start' if n else 'cold'})"
 
 
 def format_sweep_table(result: dict) -> str:
@@ -140,6 +156,7 @@ def format_sweep_table(result: dict) -> str:
          f"{result['no_path_rate']:.3f}")),
         ("mean control steps", f"{result['mean_steps']:.0f}"),
         ("devices", ", ".join(result["devices"])),
+        ("compilation cache", _cache_line(result.get("compilation_cache") or {})),
         ("machine", result["machine"]),
     ]
     w = max(len(k) for k, _ in rows)

@@ -75,7 +75,15 @@ def static_world_arrays(grid: Grid, pad_to: tuple[int, int] | None = None, *,
     """:func:`static_world_from_grid` as NumPy arrays (the same values and dtypes), for code
     that builds many worlds on the host and stacks them (``jaxnav.sim.episode``)."""
     g = _world_grid(grid, pad_to, subdivide)
-    return StaticWorld(distance_field=g.distance_field.astype(np.float32),
+    s = int(subdivide)
+    if s > 1 and g.height % s == 0 and g.width % s == 0:
+        # The padding is whole coarse cells: the same field from the coarse cells, bit for bit.
+        coarse = np.ones((g.height // s, g.width // s), dtype=bool)
+        coarse[:grid.height, :grid.width] = grid.occupancy
+        field = Grid(coarse, grid.resolution).subdivided_distance_field(s)
+    else:
+        field = g.distance_field
+    return StaticWorld(distance_field=field.astype(np.float32),
                        occupancy=np.asarray(g.occupancy),
                        integral_image=g.integral_image.astype(np.float32),
                        resolution=np.float32(g.resolution))
