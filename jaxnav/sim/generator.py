@@ -107,15 +107,23 @@ def _cumulative(route):
     return np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
 
 
-def _point_at(route, s):
-    """Point, unit tangent and the remaining length of the segment at arc length ``s``."""
+def _points_at(route, ss):
+    """Points ``(K, 2)``, unit tangents ``(K, 2)`` and the remaining lengths of their segments
+    ``(K,)`` at the arc lengths ``ss`` ``(K,)`` along ``route``."""
     seg = np.diff(route, axis=0)
     lens = np.hypot(seg[:, 0], seg[:, 1])
     cum = np.concatenate([[0.0], np.cumsum(lens)])
-    j = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(lens) - 1))
-    u = (s - cum[j]) / max(lens[j], 1e-12)
-    tangent = seg[j] / max(lens[j], 1e-12)
-    return route[j] + u * seg[j], tangent, cum[j + 1] - s
+    ss = np.asarray(ss, dtype=float)
+    j = np.clip(np.searchsorted(cum, ss, side="right") - 1, 0, len(lens) - 1)
+    scale = np.maximum(lens[j], 1e-12)
+    u = (ss - cum[j]) / scale
+    return route[j] + u[:, None] * seg[j], seg[j] / scale[:, None], cum[j + 1] - ss
+
+
+def _point_at(route, s):
+    """Point, unit tangent and the remaining length of the segment at arc length ``s``."""
+    points, tangents, remaining = _points_at(route, [s])
+    return points[0], tangents[0], float(remaining[0])
 
 
 def _arrival_time(s, u, a_max):
@@ -135,28 +143,22 @@ def _progress(t, u, a_max):
     return 0.5 * u * ramp + u * (t - ramp)
 
 
-def _free_run(grid, point, direction, limit):
-    """Free distance (m) from ``point`` along ``direction`` before a blocked cell (or the map's
-    edge), sampled every quarter cell, at most ``limit``."""
+def _free_runs(grid, points, directions, limit):
+    """Free distance (m) from each of ``points`` (K, 2) along its ``directions`` row before a
+    blocked cell (or the map's edge), sampled every quarter cell, at most ``limit``: (K,)."""
     step = 0.25 * grid.resolution
     n = int(limit / step)
     ts = step * np.arange(1, n + 1)
-    pts = point[None, :] + ts[:, None] * direction[None, :]
-    cells = grid.world_to_cell(pts)
-    free = grid.is_free(cells)
-    if free.all():
-        return float(limit)
-    return float(ts[int(np.argmin(free))] - step)
+    pts = points[:, None, :] + ts[None, :, None] * directions[:, None, :]
+    free = grid.is_free(grid.world_to_cell(pts))
+    return np.where(free.all(axis=1), float(limit), ts[np.argmin(free, axis=1)] - step)
 
 
 def _lateral_room(grid, route, s_lo, s_hi, side_dir_sign):
     """Least free room (m) sideways of the route, on one side, over arc lengths [s_lo, s_hi]."""
-    room = math.inf
-    for s in np.linspace(s_lo, s_hi, 7):
-        p, tangent, _ = _point_at(route, s)
-        perp = np.array([-tangent[1], tangent[0]]) * side_dir_sign
-        room = min(room, _free_run(grid, p, perp, 3.0))
-    return room
+    points, tangents, _ = _points_at(route, np.linspace(s_lo, s_hi, 7))
+    perps = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1) * side_dir_sign
+    return float(np.min(_free_runs(grid, points, perps, 3.0)))
 
 
 def _far_enough(spec, t_appear, route, cum, u, a_max, clearance):
@@ -168,7 +170,7 @@ def _far_enough(spec, t_appear, route, cum, u, a_max, clearance):
     s_hi = 1.25 * _progress(t_appear, _V_FAST, a_max) + 2.0
     ss = np.linspace(s_lo, min(s_hi, cum[-1]), 25)
     p = spec.position_at(t_appear)
-    pts = np.array([_point_at(route, x)[0] for x in ss])
+    pts = _points_at(route, ss)[0]
     return float(np.min(np.hypot(*(pts - p).T))) >= clearance
 
 
