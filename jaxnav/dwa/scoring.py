@@ -221,13 +221,15 @@ def _parked(obstacles: Obstacles, predict: bool):
     return pos, vel, rad
 
 
-def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles: Obstacles,
-                       predict: bool) -> jax.Array:
-    """Distance (m) from points to the nearest masked obstacle disc (``_FAR``-ish when none).
+def obstacle_square_distances(px: jax.Array, py: jax.Array, times: jax.Array,
+                              obstacles: Obstacles, predict: bool):
+    """Squared distances (m^2, plus a tiny constant) from points to each obstacle's centre, and
+    the radii: ``([d2_0, ..., d2_{K-1}], rad)``, each ``d2_k`` of the points' shape ``S``.
 
-    ``px``, ``py``: same shape ``S``, m; ``times``: s, the time of each point's sample, of a shape
-    that trails ``S`` and broadcasts against it (e.g. ``(T,)`` for ``S = (N, T)``; obstacles are
-    predicted there when ``predict``).
+    Arguments as :func:`obstacle_clearance`, which is ``min_k sqrt(d2_k) - rad_k``. A minimum
+    over samples may be taken on ``d2_k`` before the square root (sqrt and the subtraction are
+    monotone under rounding, so the result is the same float): one root per obstacle and
+    candidate instead of one per obstacle and point.
     """
     pos, vel, rad = _parked(obstacles, predict)
     times = jnp.asarray(times, jnp.float32)
@@ -246,11 +248,30 @@ def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles
     lead = (1,) * (jnp.ndim(px) - len(tshape))  # explicit ranks (no implicit promotion)
     cx = cx.reshape((-1,) + lead + tshape)
     cy = cy.reshape((-1,) + lead + tshape)
-    out = None
-    for k in range(pos.shape[0]):  # K is static and small: unrolled so that XLA fuses it all
+    d2 = []
+    for k in range(k_obs):  # K is static and small: unrolled so that XLA fuses it all
         ex = px - cx[k]
         ey = py - cy[k]
-        d = jnp.sqrt(ex * ex + ey * ey + _TINY2) - rad[k]
+        d2.append(ex * ex + ey * ey + _TINY2)
+    return d2, rad
+
+
+def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles: Obstacles,
+                       predict: bool) -> jax.Array:
+    """Distance (m) from points to the nearest masked obstacle disc (``_FAR``-ish when none).
+
+    ``px``, ``py``: same shape ``S``, m; ``times``: s, the time of each point's sample, of a shape
+    that trails ``S`` and broadcasts against it (e.g. ``(T,)`` for ``S = (N, T)``; obstacles are
+    predicted there when ``predict``).
+    """
+    d2, rad = obstacle_square_distances(px, py, times, obstacles, predict)
+    return _clearance_from_square_distances(d2, rad)
+
+
+def _clearance_from_square_distances(d2, rad):
+    out = None
+    for k, d2_k in enumerate(d2):
+        d = jnp.sqrt(d2_k) - rad[k]
         out = d if out is None else _select_min(out, d)
     return out
 
@@ -575,8 +596,9 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     vs, ws, px, py, theta = paths.vs, paths.ws, paths.px, paths.py, paths.theta
     r = config.robot_radius
     c_s = static_clearance(px, py, world) - r  # shape=(nv, nw, T), m
-    c_o = obstacle_clearance(px, py, times, obstacles, config.predict_obstacles) \
-        - (config.obstacle_margin + r)
+    # Per obstacle the squared distances only: their minimum over the horizon is taken before
+    # the square root (the same float as the minimum of the roots).
+    d2_o, rad_o = obstacle_square_distances(px, py, times, obstacles, config.predict_obstacles)
 
     n = nv * nw
     controls = jnp.stack([jnp.broadcast_to(vs[:, None], (nv, nw)),
@@ -597,12 +619,13 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
     # materialising pieces.
     step_idx = jnp.asarray(np.arange(steps, dtype=np.float32)).reshape(1, 1, steps)
     key = jnp.where(c_s < m_s, step_idx, float(steps))
-    min_s, clear_steps, min_o = jax.lax.reduce(
-        (c_s, key, c_o), (jnp.float32(jnp.inf), jnp.float32(steps), jnp.float32(jnp.inf)),
-        lambda a, b: (jnp.minimum(a[0], b[0]), jnp.minimum(a[1], b[1]),
-                      jnp.minimum(a[2], b[2])), (2,))
+    inf = jnp.float32(jnp.inf)
+    min_s, clear_steps, *min_d2 = jax.lax.reduce(
+        (c_s, key, *d2_o), (inf, jnp.float32(steps)) + (inf,) * len(d2_o),
+        lambda a, b: tuple(jnp.minimum(x, y) for x, y in zip(a, b)), (2,))
     min_s = min_s.reshape(n)
-    min_o = min_o.reshape(n)
+    min_o = (_clearance_from_square_distances(min_d2, rad_o)
+             - (config.obstacle_margin + r)).reshape(n)
     if paths.end_arc is not None:
         # From the arcs' ends (nw values): XLA would otherwise re-derive the rollouts' strided
         # last samples, and the end headings' trigonometry, in each fusion that reads them.
