@@ -266,24 +266,11 @@ def _square_distance_field(blocked):
     v = np.empty(h, dtype=np.int64)
     z = np.empty(h + 1, dtype=np.float64)
     half = np.empty(h + 1, dtype=np.float64)  # half[i] = envelope at t = i - 1/2
+    rows = np.arange(h).astype(np.float64)
     for x in range(w):
         for y in range(h):
             f[y] = gx[y, x] * gx[y, x]
-        k = 0
-        v[0] = 0
-        z[0] = -np.inf
-        z[1] = np.inf
-        for q in range(1, h):
-            while True:  # z[0] = -inf ends the loop at k = 0 at the latest
-                p = v[k]
-                sct = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * (q - p))
-                if sct > z[k]:
-                    break
-                k -= 1
-            k += 1
-            v[k] = q
-            z[k] = sct
-            z[k + 1] = np.inf
+        _parabola_envelope(rows, f, v, z)
         k = 0
         for i in range(h + 1):
             t = i - 0.5

@@ -148,6 +148,8 @@ def _free_runs(grid, points, directions, limit):
     blocked cell (or the map's edge), sampled every quarter cell, at most ``limit``: (K,)."""
     step = 0.25 * grid.resolution
     n = int(limit / step)
+    if n == 0:  # cells larger than 4 * limit: nothing sampled, as free as it gets
+        return np.full(len(points), float(limit))
     ts = step * np.arange(1, n + 1)
     pts = points[:, None, :] + ts[None, :, None] * directions[:, None, :]
     free = grid.is_free(grid.world_to_cell(pts))
