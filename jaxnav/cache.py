@@ -42,13 +42,18 @@ def default_cache_dir() -> Path | None:
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
     """Turn on JAX's persistent compilation cache in ``path`` (default
     :func:`default_cache_dir`); returns the folder, or None when turned off. A folder that
-    cannot be created leaves the cache off (a cache is never a reason to fail a run)."""
+    cannot be created or written leaves the cache off (a cache is never a reason to fail or
+    slow a run: JAX would wait out its file-lock timeout on every read and write)."""
+    import tempfile
+
     import jax
     where = Path(path).expanduser() if path is not None else default_cache_dir()
     if where is None:
         return None
     try:
         where.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=where, prefix=".jaxnav-probe-"):
+            pass
     except OSError:
         return None
     jax.config.update("jax_compilation_cache_dir", str(where))
@@ -58,10 +63,12 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
 
 
 def cache_entries(path: str | os.PathLike | None) -> int:
-    """Files in the cache folder (0 if absent): what a run found there when it started."""
+    """Compiled programs in the cache folder (0 if absent): what a run found there when it
+    started. JAX writes one ``NAME-KEY-cache`` file per program (beside its ``-atime`` file and
+    a lock file)."""
     if path is None:
         return 0
     try:
-        return sum(1 for p in Path(path).iterdir() if p.is_file())
+        return sum(1 for p in Path(path).iterdir() if p.name.endswith("-cache") and p.is_file())
     except OSError:
         return 0

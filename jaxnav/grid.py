@@ -18,7 +18,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from jaxnav.errors import MapFormatError
+from jaxnav.errors import ConfigError, MapFormatError
 
 #: Characters of a MovingAI ``.map`` row: passable and blocked.
 FREE_CHARS = frozenset(".GS")
@@ -174,7 +174,7 @@ class Grid:
         """
         s = int(subdivide)
         if s != subdivide or s < 1:
-            raise ValueError(f"subdivide must be a positive integer, got {subdivide!r}")
+            raise ConfigError(f"must be a positive integer, got {subdivide!r}", field="subdivide")
         if s == 1:
             return np.array(self.distance_field)
         return _subdivided_square_distance_field(self.occupancy, s) * (self.resolution / s)
@@ -373,11 +373,6 @@ def _subdivided_square_distance_field(blocked, s):
             p = va[ka]
             best = (t - pa[p]) * (t - pa[p]) + f[p]
             p = vb[kb]
-            e = (t - pb[p]) * (t - pb[p]) + f[p]
-            if e < best:
-                best = e
-            own = f[yf // s + 1]
-            if own < best:
-                best = own
+            best = min(best, (t - pb[p]) * (t - pb[p]) + f[p], f[yf // s + 1])
             out[yf, xf] = math.sqrt(best)
     return out

@@ -21,12 +21,26 @@ def test_where_the_cache_goes(monkeypatch, tmp_path):
     (tmp_path / "file").write_text("x")
     assert enable_compilation_cache(tmp_path / "file" / "sub") is None
     assert cache_entries(tmp_path / "missing") == 0 and cache_entries(None) == 0
+    # only JAX's program files count (not their access-time files, nor the lock)
+    (tmp_path / "c2").mkdir()
+    for name in ("jit_f-1a2b-cache", "jit_f-1a2b-atime", ".lockfile"):
+        (tmp_path / "c2" / name).write_text("x")
+    assert cache_entries(tmp_path / "c2") == 1
+
+
+def test_a_folder_that_exists_but_cannot_be_written_leaves_the_cache_off(tmp_path):
+    # JAX would otherwise wait out its file-lock timeout on every read and write
+    unwritable = "/proc/self/fdinfo"  # exists, and root cannot create files there either
+    if not os.path.isdir(unwritable):
+        import pytest
+        pytest.skip("needs Linux /proc")
+    assert enable_compilation_cache(unwritable) is None
 
 
 def _simulate(scenario, cache_dir):
     env = dict(os.environ, JAXNAV_CACHE_DIR=str(cache_dir))
     p = subprocess.run([sys.executable, "-m", "jaxnav.cli", "simulate", str(scenario), "--json"],
-                       capture_output=True, text=True, timeout=600, env=env)
+                       check=False, capture_output=True, text=True, timeout=600, env=env)
     assert p.returncode == 0, p.stderr
     (line,) = p.stdout.splitlines()
     return json.loads(line)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from jaxnav import Grid, MapFormatError
+from jaxnav.errors import ConfigError
 
 
 def _brute_distance(occ, res):
@@ -62,7 +63,7 @@ def test_subdivided_distance_field_matches_brute_force_and_the_fine_grid_bit_for
     assert np.array_equal(got, fine.distance_field)
     np.testing.assert_allclose(got, _brute_distance(fine_occ, 0.25 / s), atol=1e-12)
     assert np.array_equal(g.subdivided_distance_field(1), g.distance_field)
-    with pytest.raises(ValueError, match="subdivide"):
+    with pytest.raises(ConfigError, match="subdivide"):
         g.subdivided_distance_field(0)
 
 

@@ -104,3 +104,21 @@ def test_plot_and_animation(tmp_path, warehouse):
     gif = animate_episode(r, s, tmp_path / "ep.gif", max_frames=6)
     with Image.open(gif) as im:
         assert im.n_frames == 6
+
+
+def test_lateral_room_samples_and_coarse_cells():
+    from jaxnav.grid import Grid
+    from jaxnav.sim.generator import _free_runs, _lateral_room
+    occ = np.zeros((20, 20), bool)
+    occ[:, 15] = True  # a wall 3.75-4.0 m from x = 0
+    g = Grid(occ, 0.25)
+    route = np.array([[1.0, 1.0], [1.0, 4.0]])  # up the x = 1 m line
+    # sampled every 1/16 m: the last free sample before the wall at x = 3.75 m, and before the
+    # map's edge at x = 0 (x = 0 itself is inside the map)
+    assert _lateral_room(g, route, 0.0, 3.0, -1.0) == pytest.approx(2.6875)
+    assert _lateral_room(g, route, 0.0, 3.0, 1.0) == pytest.approx(1.0)
+    # cells larger than 4x the look-ahead: nothing is sampled, the whole look-ahead is free
+    big = Grid(np.zeros((4, 4), bool), 13.0)
+    np.testing.assert_array_equal(
+        _free_runs(big, np.array([[6.5, 6.5]]), np.array([[1.0, 0.0]]), 3.0), [3.0])
+    assert _lateral_room(big, np.array([[6.5, 6.5], [40.0, 6.5]]), 0.0, 10.0, 1.0) == 3.0

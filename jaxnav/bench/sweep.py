@@ -92,10 +92,10 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
     use_host_devices(devices)
     import jax
 
+    from jaxnav.cache import cache_entries
     from jaxnav.sweep import run_sweep
     from jaxnav.sweep.evaluate import DEFAULT_LANES, SimEvaluator
 
-    from jaxnav.cache import cache_entries
     cache_dir = jax.config.jax_compilation_cache_dir
     cache = {"dir": cache_dir, "entries_at_start": cache_entries(cache_dir)}
     n = episodes or (QUICK_EPISODES if quick else BENCH_EPISODES)

@@ -222,7 +222,8 @@ def _parked(obstacles: Obstacles, predict: bool):
 
 
 def obstacle_square_distances(px: jax.Array, py: jax.Array, times: jax.Array,
-                              obstacles: Obstacles, predict: bool):
+                              obstacles: Obstacles, predict: bool
+                              ) -> tuple[list[jax.Array], jax.Array]:
     """Squared distances (m^2, plus a tiny constant) from points to each obstacle's centre, and
     the radii: ``([d2_0, ..., d2_{K-1}], rad)``, each ``d2_k`` of the points' shape ``S``.
 
@@ -269,6 +270,7 @@ def obstacle_clearance(px: jax.Array, py: jax.Array, times: jax.Array, obstacles
 
 
 def _clearance_from_square_distances(d2, rad):
+    """``min_k sqrt(d2[k]) - rad[k]`` over the obstacles (m), elementwise."""
     out = None
     for k, d2_k in enumerate(d2):
         d = jnp.sqrt(d2_k) - rad[k]
