@@ -388,21 +388,12 @@ def abs_angle_between(ax, ay, bx, by) -> jax.Array:
     return jnp.where(dot < 0, jnp.pi - t, t)
 
 
-def heading_term(end_xy: jax.Array, end_theta: jax.Array, target: jax.Array) -> jax.Array:
-    """``1 - |angle from end heading to the bearing of target| / pi`` in [0, 1].
-
-    ``end_xy``: shape ``S + (2,)`` m; ``end_theta``: rad, of a shape that broadcasts against
-    ``S`` without changing rank (e.g. ``(1, nw)`` for ``S = (nv, nw)``: its cosine and sine are
-    then taken once per turn rate); ``target``: shape=(2,) m. A rollout ending on the target
-    scores 1 (and its gradient stays finite).
-    """
-    return heading_direction_term(end_xy[..., 0], end_xy[..., 1], jnp.cos(end_theta),
-                                  jnp.sin(end_theta), target)
-
-
 def heading_direction_term(end_x, end_y, cos_end, sin_end, target: jax.Array) -> jax.Array:
-    """:func:`heading_term` from the end positions (m) and the cosine and sine of the end
-    headings, arrays that broadcast together (same rank)."""
+    """``1 - |angle from end heading to the bearing of target| / pi`` in [0, 1], from the end
+    positions (m) and the cosine and sine of the end headings: arrays that broadcast together
+    (same rank; e.g. ``(1, nw)`` headings for ``(nv, nw)`` positions, so that their cosine and
+    sine are taken once per turn rate). ``target``: shape=(2,) m. A rollout ending on the target
+    scores 1 (and its gradient stays finite)."""
     dx = target[0] - end_x
     dy = target[1] - end_y
     near = dx * dx + dy * dy < _TINY2

@@ -206,7 +206,7 @@ def _geometry_for_gradients(config: DWAConfig, state: RobotState, target: jax.Ar
     from jaxnav.dwa.scoring import (
         candidate_paths,
         clearance_at,
-        heading_term,
+        heading_direction_term,
         sample_times,
         velocity_term,
     )
@@ -217,8 +217,9 @@ def _geometry_for_gradients(config: DWAConfig, state: RobotState, target: jax.Ar
     n = nv * nw
     controls = jnp.stack([jnp.broadcast_to(vs[:, None], (nv, nw)),
                           jnp.broadcast_to(ws[None, :], (nv, nw))], axis=-1).reshape(n, 2)
-    end_xy = jnp.stack([px[:, :, -1], py[:, :, -1]], axis=-1)  # shape=(nv, nw, 2)
-    heading = heading_term(end_xy, paths.theta[None, :, -1], target).reshape(n)
+    end_theta = paths.theta[None, :, -1]  # shape=(1, nw): one cosine and sine per turn rate
+    heading = heading_direction_term(px[:, :, -1], py[:, :, -1], jnp.cos(end_theta),
+                                     jnp.sin(end_theta), target).reshape(n)
     v_end = jnp.repeat(paths.v_end, nw)
     if speed_limit is None:
         velocity = velocity_term(v_end, config)
