@@ -27,7 +27,7 @@ bench: install
 	$(VENV)/bin/jaxnav bench dwa --json
 
 lint: install
-	$(VENV)/bin/ruff check jaxnav tests
+	$(VENV)/bin/ruff check jaxnav tests scripts
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -4,11 +4,18 @@ Data flow: maps -> Grid -> global planner (CPU A*) -> key nodes -> episode simul
 -> sweep driver -> results store. See README.md and DESIGN.md.
 """
 
-from jaxnav.errors import (ConfigError, JaxnavError, MapFormatError, PlanningError,
-                           ScenarioError)
 from jaxnav.astar import AStarConfig, PlanResult, plan, plan_many
+from jaxnav.errors import ConfigError, JaxnavError, MapFormatError, PlanningError, ScenarioError
 from jaxnav.grid import Grid
-from jaxnav.maps import generate, load_map, load_scen, random_start_goal, save_map, uniform, warehouse
+from jaxnav.maps import (
+    generate,
+    load_map,
+    load_scen,
+    random_start_goal,
+    save_map,
+    uniform,
+    warehouse,
+)
 
 __version__ = "0.1.0"
 

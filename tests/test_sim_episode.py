@@ -26,8 +26,8 @@ from jaxnav.sim.episode import (
     run_episode_jit,
     sim_step,
     simulate_batch_jit,
-    visible_target,
     simulate_sweep_jit,
+    visible_target,
 )
 from jaxnav.sim.examples import corridor, room_scenarios
 from jaxnav.sim.scenario import ObstacleSpec, Scenario

@@ -50,7 +50,6 @@ from jaxnav.dwa.dynamics import rollout, wrap_angle
 from jaxnav.dwa.scoring import (
     CandidateGeometry,
     CandidateScores,
-    clearance_at,
     heading_target,
     obstacle_clearance,
     sample_times,
