@@ -18,6 +18,7 @@ from jaxnav.sweep.config import Dimension, GradientSpec, parse_sweep_config
 from jaxnav.sweep.gradient import (
     LOG_COLUMNS,
     Reparam,
+    clipped_mean_gradient,
     load_gradient_log,
     minibatch,
     outer_points,
@@ -224,6 +225,11 @@ def test_store_layout_log_and_episode_counts(tiny):
     assert list(log["step"]) == [0, 1, 2, 3, 4]
     assert np.all(np.isfinite(log["loss"].iloc[:4])) and np.isnan(log["loss"].iloc[4])
     assert np.all(np.isfinite(log["grad_norm"].iloc[:4]))
+    # 2 training episodes per step: a standard error, and the ratio the run reports
+    se = log["grad_se"].iloc[:4].to_numpy()
+    assert np.all(np.isfinite(se)) and np.all(se >= 0)
+    np.testing.assert_allclose(log["grad_snr"].iloc[:4], log["grad_norm"].iloc[:4] / se,
+                               rtol=1e-5)
     assert list(log["eval_point_id"]) == [0, -1, 1, -1, 2]
     evaluated = log[log["eval_point_id"] >= 0]
     means = df.groupby("point_id")["objective"].mean()
@@ -336,3 +342,25 @@ def test_outer_search_over_astar_d_plans_once_per_d(tiny):
     assert res.best["episodes_evaluated"] == 2 * (1 * 2) + 4 * 2
     assert store.read_manifest(root / "outer")["gradient"]["outer_points"] == [
         {"safety_distance": 0.3}, {"safety_distance": 0.45}]
+
+
+def test_clipped_mean_gradient_against_numpy():
+    rng = np.random.default_rng(4)
+    g = rng.normal(size=(9, 3)).astype(np.float32) * rng.uniform(0.1, 5, size=(9, 1))
+    g = g.astype(np.float32)
+    ok = np.ones(9, bool)
+    ok[[2, 7]] = False
+    g[2, 1] = np.nan  # a non-finite episode is left out, whatever it holds
+    for clip in (0.0, 1.0):
+        mean, se, norm, n_ok = (np.asarray(a) for a in clipped_mean_gradient(g, ok, clip))
+        h = g[ok].astype(np.float64)
+        if clip > 0:
+            h = h * np.minimum(1.0, clip / np.linalg.norm(h, axis=1))[:, None]
+        ref_se = np.sqrt(np.sum(np.var(h, axis=0, ddof=1) / len(h)))
+        np.testing.assert_allclose(mean, h.mean(0), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(se, ref_se, rtol=1e-5)
+        assert int(n_ok) == 7 and norm[2] == 0.0
+    # one finite episode: no standard error
+    one = np.zeros(9, bool)
+    one[0] = True
+    assert np.isnan(float(clipped_mean_gradient(g, one, 1.0)[1]))

@@ -71,6 +71,8 @@ from jaxnav.sweep import store
 from jaxnav.sweep.config import PARAM_NAMES, Dimension, SweepConfig
 
 LOG = "gradient_log.parquet"
+#: Median ``|g| / SE`` over an outer point's steps below which the run says its descent was noise.
+NOISY_SNR = 1.0
 STATE = "gradient_state.npz"
 STATE_FORMAT = "jaxnav-gradient-state/1"
 
@@ -86,6 +88,8 @@ LOG_COLUMNS = (
     "soft_collision",  # mean soft collision probability
     "soft_travel_time",  # s, mean expected travel time
     "grad_norm",  # norm of the applied (clipped, averaged) gradient in z
+    "grad_se",  # standard error of that mean over the minibatch's episodes (norm over z)
+    "grad_snr",  # grad_norm / grad_se: below ~1 the step's direction is mostly noise
     "grad_norm_raw",  # median per-episode gradient norm before clipping
     "clipped",  # episodes whose gradient was clipped
     "holdout_objective",  # hard objective on the held-out scenarios (NaN: not evaluated)
@@ -210,6 +214,32 @@ def _log(quiet, msg):
 
 
 # ------------------------------------------------------------------------------ training
+def clipped_mean_gradient(g, ok, clip: float):
+    """The step's gradient from per-episode gradients ``g`` (shape=(B, d)): each finite one
+    (``ok``, shape=(B,)) clipped to norm ``clip`` (0: not clipped), then averaged.
+
+    Returns ``(mean (d,), standard error, norms (B,), n_ok)``: the standard error is the norm of
+    the per-coordinate standard errors of that mean over the episodes (NaN below two finite
+    episodes). ``|mean| / standard error`` below about 1 means the minibatch does not determine
+    the direction: the step is mostly noise (docs/measurements/compare_methods.md, session 7).
+    """
+    import jax.numpy as jnp
+    g = jnp.where(ok[:, None], g, 0.0)
+    norm = jnp.sqrt(jnp.sum(g * g, axis=1))
+    if clip > 0:
+        scale = jnp.minimum(1.0, clip / jnp.maximum(norm, 1e-30))
+    else:
+        scale = jnp.ones_like(norm)
+    gc = g * scale[:, None]
+    n = jnp.sum(ok)
+    n_ok = jnp.maximum(n, 1)
+    mean = jnp.sum(gc, axis=0) / n_ok
+    dev = jnp.where(ok[:, None], gc - mean[None, :], 0.0)
+    var = jnp.sum(dev * dev, axis=0) / jnp.maximum(n - 1, 1)  # per coordinate, unbiased
+    se = jnp.where(n >= 2, jnp.sqrt(jnp.sum(var) / n_ok), jnp.nan)
+    return mean, se, norm, n_ok
+
+
 class _Trainer:
     """The jitted soft-episode gradient: ``step(z, fixed, batch, temperature) -> (mean clipped
     gradient in z, stats)``; ``fixed`` = the DWAParams of the outer point (traced, so outer
@@ -247,18 +277,12 @@ class _Trainer:
         def step(z, fixed, batch, tau):
             (loss, (obj, succ, coll, tt)), g = per_episode(z, fixed, batch, tau)  # g: (B, d)
             ok = jnp.all(jnp.isfinite(g), axis=1) & jnp.isfinite(loss)
-            g = jnp.where(ok[:, None], g, 0.0)
-            norm = jnp.sqrt(jnp.sum(g * g, axis=1))
-            if clip > 0:
-                scale = jnp.minimum(1.0, clip / jnp.maximum(norm, 1e-30))
-            else:
-                scale = jnp.ones_like(norm)
-            n_ok = jnp.maximum(jnp.sum(ok), 1)
-            mean_g = jnp.sum(g * scale[:, None], axis=0) / n_ok
+            mean_g, se, norm, n_ok = clipped_mean_gradient(g, ok, clip)
+            grad_norm = jnp.sqrt(jnp.sum(mean_g * mean_g))
             stats = {"loss": jnp.sum(jnp.where(ok, loss, 0.0)) / n_ok,
                      "soft_objective": jnp.mean(obj), "soft_success": jnp.mean(succ),
                      "soft_collision": jnp.mean(coll), "soft_travel_time": jnp.mean(tt),
-                     "grad_norm": jnp.sqrt(jnp.sum(mean_g * mean_g)),
+                     "grad_norm": grad_norm, "grad_se": se, "grad_snr": grad_norm / se,
                      "grad_norm_raw": jnp.median(norm),
                      "clipped": jnp.sum((norm > clip) & ok) if clip > 0 else jnp.int32(0),
                      "nonfinite": jnp.sum(~ok)}
@@ -514,6 +538,9 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             log_rows = []
         pos = (meta["outer_id"], meta["step"])
         log_rows = [r for r in log_rows if (r["outer_id"], r["step"]) < pos]
+        for r in log_rows:  # a log written before a column existed: NaN there
+            for c in LOG_COLUMNS:
+                r.setdefault(c, nan)
         for k in store.finished_chunks(out):
             if k >= meta["n_evals"]:
                 store.chunk_path(out, k).unlink()
@@ -612,7 +639,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             row = {"outer_id": o, "step": s, "temperature": temperature_at(spec, s),
                    "loss": nan, "soft_objective": nan, "soft_success": nan,
                    "soft_collision": nan, "soft_travel_time": nan, "grad_norm": nan,
-                   "grad_norm_raw": nan, "clipped": 0,
+                   "grad_se": nan, "grad_snr": nan, "grad_norm_raw": nan, "clipped": 0,
                    "holdout_objective": ev[2] if ev else nan,
                    "holdout_success_rate": ev[3] if ev else nan,
                    "eval_point_id": ev[1] if ev else -1}
@@ -635,15 +662,24 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             z = np.asarray(optax.apply_updates(jnp.asarray(z), updates), np.float32)
             row.update({k: stats[k] for k in ("loss", "soft_objective", "soft_success",
                                               "soft_collision", "soft_travel_time",
-                                              "grad_norm", "grad_norm_raw")})
+                                              "grad_norm", "grad_se", "grad_snr",
+                                              "grad_norm_raw")})
             row["clipped"] = int(stats["clipped"])
             row.update(episodes_total=meta["episodes_soft"] + meta["episodes_hard"],
                        wall_s=time.perf_counter() - t0, **dict(zip(reparam.names,
                                                                    map(float, x))))
             log_rows.append(row)
             _log(quiet, f"  step {s:4d}: loss {stats['loss']:.4f}, |g| "
-                        f"{stats['grad_norm']:.3g}, temperature {tau:.3g}")
+                        f"{stats['grad_norm']:.3g} (|g|/SE {stats['grad_snr']:.2g}), "
+                        f"temperature {tau:.3g}")
             s += 1
+        snr = [r["grad_snr"] for r in log_rows
+               if r["outer_id"] == o and np.isfinite(r.get("grad_snr", nan))]
+        if snr and float(np.median(snr)) < NOISY_SNR:
+            _log(quiet, f"outer point {o}: the gradient was mostly noise (median |g|/SE "
+                        f"{float(np.median(snr)):.2g} over {len(snr)} steps), so the descent "
+                        "was close to a random walk; a larger batch_size or a higher "
+                        "temperature gives a steadier direction")
         meta.update(outer_id=o + 1, step=0, z=None, best=None, bad=0, last_eval=None)
         checkpoint()
     checkpoint()
@@ -674,11 +710,15 @@ def gradient_plots(log, reparam: Reparam, plot_dir, summary=None) -> list[Path]:
     for o, g in log.groupby("outer_id"):
         label = f"outer {o}"
         axes[0].plot(g["step"], g["loss"], "-", lw=1, label=label)
-        axes[1].semilogy(g["step"], np.maximum(g["grad_norm"], 1e-12), "-", lw=1, label=label)
+        line, = axes[1].semilogy(g["step"], np.maximum(g["grad_norm"], 1e-12), "-", lw=1,
+                                 label=label)
+        if "grad_se" in g:
+            axes[1].semilogy(g["step"], np.maximum(g["grad_se"], 1e-12), ":", lw=1,
+                             color=line.get_color())
         ev = g[np.isfinite(g["holdout_objective"])]
         axes[2].plot(ev["step"], ev["holdout_objective"], "-o", ms=3, label=label)
     axes[0].set_title("training loss (soft)")
-    axes[1].set_title("gradient norm (clipped mean)")
+    axes[1].set_title("gradient norm (clipped mean); dotted: its standard error")
     axes[2].set_title("held-out objective (hard planner)")
     for ax in axes:
         ax.set_xlabel("step")
