@@ -78,6 +78,7 @@ def plan_summary(res) -> dict:
 
 
 def cmd_plan(args) -> int:
+    _check_output_file(args.plot, "--plot")
     from jaxnav.astar import plan
     from jaxnav.maps import load_map
     grid = load_map(args.map, resolution=args.resolution)
@@ -110,6 +111,11 @@ def cmd_scen(args) -> int:
 
     from jaxnav.astar import plan_many
     from jaxnav.maps import load_map, load_scen
+    if args.limit is not None and args.limit < 1:
+        raise ConfigError(f"must be >= 1, got {args.limit}", field="--limit")
+    if not (np.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise ConfigError(f"must be a finite number >= 0, got {args.tolerance}",
+                          field="--tolerance")
     grid = load_map(args.map)
     tasks = load_scen(args.scen)
     if args.limit is not None:
@@ -119,8 +125,14 @@ def cmd_scen(args) -> int:
             raise JaxnavError(f"scenario is for a {t.width}x{t.height} map, {args.map} is "
                               f"{grid.width}x{grid.height}", file=args.scen, field="width/height")
     config = _astar_config(args.planner, None)
-    results = plan_many(grid, [t.start for t in tasks], [t.goal for t in tasks], config,
-                        workers=args.workers)
+    try:
+        results = plan_many(grid, [t.start for t in tasks], [t.goal for t in tasks], config,
+                            workers=args.workers)
+    except JaxnavError as e:  # a query the map does not allow: name the .scen file and map
+        if e.file is not None:
+            raise
+        raise JaxnavError(f"{e.problem} on {args.map} (queries count from 0, one per line "
+                          "after the version line)", file=args.scen, field=e.field) from None
     errors = []
     for t, r in zip(tasks, results):
         # MovingAI lengths are in cells; ours are metres at the map's resolution.
@@ -202,6 +214,8 @@ def cmd_simulate(args) -> int:
         from jaxnav.params import load_params_file
         params = load_params_file(args.params)
     config = _dwa_options(args.planner, args.dwa)
+    _check_output_file(args.plot, "--plot")
+    _check_output_file(args.gif, "--gif", GIF_SUFFIXES)
     scenarios = [load_scenario(p) for p in args.scenarios]  # validate all before any work
     keep = args.json or args.plot is not None or args.gif is not None
     results = simulate(scenarios, planner=args.planner, params=params, keep_trajectory=keep,
@@ -224,6 +238,30 @@ def cmd_simulate(args) -> int:
                 animate_episode(r, s, _numbered(args.gif, i, n))
         print(f"figures written: {args.plot or ''} {args.gif or ''}".rstrip(), file=sys.stderr)
     return 0
+
+
+#: File types the figure options write (matplotlib's raster and vector formats; GIF frames).
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+GIF_SUFFIXES = (".gif",)
+
+
+def _check_output_file(path, option: str, suffixes=FIGURE_SUFFIXES) -> None:
+    """Fail before any work when a figure could not be written to ``path`` (an option's value;
+    None: not asked for): a file name with one of ``suffixes`` in a writable folder."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ConfigError(f"{path}: expected a file name ending in {' / '.join(suffixes)}",
+                          field=option)
+    folder = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise ConfigError(f"{path} is a folder, expected a file name", field=option)
+    if not folder.is_dir():
+        why = "is not a folder" if folder.exists() else "does not exist"
+        raise ConfigError(f"folder {folder} {why}", field=option)
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"folder {folder} is not writable", field=option)
 
 
 def _dwa_options(planner: str, items) -> object:
@@ -294,6 +332,9 @@ def cmd_verify(args) -> int:
 # ---------------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     out = Path(args.out)
+    for option, value in (("--seed", args.seed), ("--nav-seed", args.nav_seed)):
+        if value < 0:
+            raise ConfigError(f"must be >= 0, got {value}", field=option)
     if args.navigation:
         from jaxnav.reproduce.navigation import run_navigation
         if args.count < 1:
@@ -470,10 +511,45 @@ def _uses_compilation_cache(args) -> bool:
     return not (args.command == "bench" and args.what != "sweep")
 
 
+def _os_error(e: OSError) -> str:
+    """One line for an OSError on a user's path: the path(s) and the system's reason."""
+    where = " -> ".join(str(f) for f in (e.filename, e.filename2) if f is not None)
+    why = e.strerror or type(e).__name__
+    if isinstance(e, FileExistsError):
+        why = "exists and is not a folder" if where and not Path(e.filename).is_dir() else why
+    return f"{where}: {why}" if where else f"{type(e).__name__}: {e}"
+
+
+def _interrupted(args) -> str:
+    resumable = getattr(args, "command", None) in ("sweep", "compare")
+    return "jaxnav: interrupted" + (" (continue it with --resume)" if resumable else "")
+
+
+def _on_ctrl_c(message: str) -> None:
+    """Ctrl-C prints ``message`` and leaves at once with exit status 130. Every file jaxnav
+    writes is written and then renamed, so an interrupted run leaves no half-written file
+    (as after ``kill -9``). A KeyboardInterrupt instead can be swallowed by a callback inside
+    JAX, or end in a crash (exit 139) while XLA's threads are still busy."""
+    import signal
+
+    def handler(signum, frame):
+        try:
+            sys.stdout.flush()
+        except (OSError, ValueError):
+            pass
+        os.write(2, (message + "\n").encode())
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, handler)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
+    args = None
     try:
         args = parser.parse_args(argv)
+        if argv is None:  # the `jaxnav` command (not an in-process call): Ctrl-C ends it
+            _on_ctrl_c(_interrupted(args))
         if _uses_compilation_cache(args):
             from jaxnav.cache import enable_compilation_cache
             enable_compilation_cache()  # JAXNAV_CACHE_DIR=off turns it off
@@ -481,8 +557,11 @@ def main(argv=None) -> int:
     except JaxnavError as e:
         print(f"jaxnav: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a path the user gave cannot be read or written
+        print(f"jaxnav: error: {_os_error(e)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
-        print("jaxnav: interrupted (a sweep continues with --resume)", file=sys.stderr)
+        print(_interrupted(args), file=sys.stderr)
         return 130
     except Exception as e:  # internal error: short message unless debugging
         if os.environ.get("JAXNAV_DEBUG"):

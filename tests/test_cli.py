@@ -124,3 +124,86 @@ def test_simulate_dwa_options_reach_the_simulator(tmp_path, capsys, monkeypatch)
                                                                           False, 0.04)
     assert c.heading_to_key_node  # the rest is the improved planner's configuration
     assert main(["simulate", str(f)]) == 0 and seen["config"] is None
+
+
+def _one_line_error(capsys, needle):
+    captured = capsys.readouterr()
+    err = captured.err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert needle in err, err
+    return captured
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--plot", "{tmp}/missing/a.png"], "--plot: folder"),
+    (["--plot", "{tmp}/s.json/a.png"], "is not a folder"),
+    (["--plot", "{tmp}/a.txt"], "--plot: {tmp}/a.txt: expected a file name ending in .png"),
+    (["--plot", "{tmp}"], "expected a file name ending in"),
+    (["--gif", "{tmp}/a.png"], "--gif: {tmp}/a.png: expected a file name ending in .gif"),
+])
+def test_simulate_bad_figure_paths_fail_before_any_work(tmp_path, capsys, extra, needle):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    extra = [x.format(tmp=tmp_path) for x in extra]
+    assert main(["simulate", str(f), "--json", *extra]) == 2
+    out = _one_line_error(capsys, needle.format(tmp=tmp_path)).out
+    assert out == ""  # refused before simulating: nothing printed, nothing lost
+
+
+def test_bad_option_values_and_unwritable_folders_exit_2(tmp_path, capsys):
+    (tmp_path / "m.map").write_text("type octile\nheight 1\nwidth 3\nmap\n...\n")
+    (tmp_path / "q.scen").write_text("version 1\n0\tm.map\t3\t1\t0\t0\t2\t0\t2\n")
+    (tmp_path / "blocked.scen").write_text("version 1\n0\tm.map\t3\t1\t1\t0\t2\t0\t1\n")
+    (tmp_path / "b.map").write_text("type octile\nheight 1\nwidth 3\nmap\n.@.\n")
+    a_file = tmp_path / "afile"
+    a_file.write_text("x")
+    cases = [
+        (["scen", tmp_path / "m.map", tmp_path / "q.scen", "--limit", "0"], "--limit: must be"),
+        (["scen", tmp_path / "m.map", tmp_path / "q.scen", "--tolerance", "nan"],
+         "--tolerance: must be a finite number >= 0"),
+        (["scen", tmp_path / "b.map", tmp_path / "blocked.scen"],
+         f"{tmp_path / 'blocked.scen'}: start: "),
+        (["reproduce", "--quick", "--seed", "-1", "--out", tmp_path / "rep"], "--seed: must be"),
+        (["generate", "--kind", "warehouse", "--count", "1", "--out", a_file],
+         f"{a_file}: exists and is not a folder"),
+        (["generate", "--kind", "warehouse", "--count", "1", "--out", a_file / "sub"],
+         f"{a_file / 'sub'}"),
+        (["simulate", tmp_path / "s.json", "--planner", "nope"],
+         "available: astar-apf, improved, rrt-dwa, traditional"),
+    ]
+    for argv, needle in cases:
+        assert main([str(x) for x in argv]) == 2, argv
+        _one_line_error(capsys, needle)
+    assert not (tmp_path / "rep").exists()  # a refused reproduce makes no folder
+
+
+def test_scenario_and_params_numbers_beyond_float32_reach_are_refused(tmp_path, capsys):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    d = json.loads(f.read_text())
+    d["time_limit"] = 1e9
+    (tmp_path / "long.json").write_text(json.dumps(d))
+    assert main(["simulate", str(tmp_path / "long.json")]) == 2
+    _one_line_error(capsys, "time_limit: must be at most 1e+06 in magnitude")
+    (tmp_path / "p.toml").write_text("alpha = 1e300\n")
+    assert main(["simulate", str(f), "--params", str(tmp_path / "p.toml")]) == 2
+    _one_line_error(capsys, "alpha: must be at most 1e+06")
+
+
+def test_ctrl_c_exits_130_with_one_line(tmp_path):
+    import signal
+    import time
+
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=30.0)[0][0], tmp_path / "s.json")
+    p = subprocess.Popen([sys.executable, "-m", "jaxnav.cli", "simulate", str(f)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**__import__("os").environ, "JAXNAV_CACHE_DIR": "off"})
+    time.sleep(4.0)  # inside imports, planning or the compile
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "jaxnav: interrupted", err

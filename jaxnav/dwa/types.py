@@ -27,6 +27,10 @@ _DEFAULTS = dict(alpha=0.05, delta=0.2, gamma=0.1, safety_distance=0.15, density
                  corner_radius=0.7, caution_speed=0.2, caution_gap=1.0, lookahead=1.0)
 
 
+#: Largest value any DWAParams field may take (the step computes in float32).
+PARAM_MAX = 1.0e6
+
+
 class DWAParams(NamedTuple):
     """Traced DWA parameters. Every leaf is a float32 scalar (or a batch of them under vmap).
 
@@ -105,6 +109,9 @@ class DWAParams(NamedTuple):
                 raise ConfigError(f"must be finite, got {x}", file=file, field=name)
             if x < 0:
                 raise ConfigError(f"must be >= 0, got {x}", file=file, field=name)
+            if x > PARAM_MAX:  # float32 arithmetic: weights and metres beyond this overflow
+                raise ConfigError(f"must be at most {PARAM_MAX:g}, got {x:g}", file=file,
+                                  field=name)
             out[name] = x
         if out["alpha"] + out["delta"] + out["gamma"] <= 0:
             raise ConfigError("alpha, delta and gamma are all zero: nothing to score",

@@ -119,8 +119,9 @@ class ReplanRequest:
 
 
 _PIPELINES: dict[str, Pipeline] = {}
-#: Names DESIGN reserves whose implementation lands later.
-_PLANNED = {"astar-apf": "A* + artificial potential field", "rrt-dwa": "RRT + DWA"}
+#: The paper's comparison pipelines, registered by :mod:`jaxnav.baselines` when first asked for
+#: (importing it here would import the baselines with every simulation).
+_BASELINES = {"astar-apf": "A* + artificial potential field", "rrt-dwa": "RRT + DWA"}
 
 
 def register_pipeline(pipeline: Pipeline, *, replace: bool = False) -> None:
@@ -131,18 +132,16 @@ def register_pipeline(pipeline: Pipeline, *, replace: bool = False) -> None:
 
 
 def pipelines() -> list[str]:
-    """Registered planner names."""
+    """Registered planner names (the paper's baselines included)."""
+    import jaxnav.baselines  # noqa: F401  (registers the paper's comparison pipelines)
     return sorted(_PIPELINES)
 
 
 def get_pipeline(name: str) -> Pipeline:
-    if name not in _PIPELINES and name in _PLANNED:
+    if name not in _PIPELINES and name in _BASELINES:
         import jaxnav.baselines  # noqa: F401  (registers the paper's comparison pipelines)
     if name in _PIPELINES:
         return _PIPELINES[name]
-    if name in _PLANNED:
-        raise ConfigError(f"planner {name!r} ({_PLANNED[name]}) is not implemented yet; "
-                          f"available: {', '.join(pipelines())}", field="planner")
     raise ConfigError(f"unknown planner {name!r}; available: {', '.join(pipelines())}",
                       field="planner")
 

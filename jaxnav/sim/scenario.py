@@ -62,6 +62,8 @@ DEFAULT_ROBOT_RADIUS = 0.3
 #: Keys a ``robot`` table may hold. All are DWAConfig fields except ``radius``.
 ROBOT_KEYS = ("radius", "v_max", "v_min", "omega_max", "a_max", "alpha_max")
 
+#: Largest magnitude of any number in a scenario file (1 000 km, 11.6 days, 1 000 km/s).
+NUMBER_MAX = 1.0e6
 _TOP_REQUIRED = ("format", "map", "start", "goal", "obstacles", "time_limit")
 _TOP_OPTIONAL = ("robot", "goal_tolerance", "name")
 _OBSTACLE_KEYS = {
@@ -259,6 +261,8 @@ class _Validator:
         x = float(x)
         if not math.isfinite(x):
             self.fail(path, f"must be finite, got {x}")
+        if abs(x) > NUMBER_MAX:  # metres, seconds, m/s: the simulator computes in float32
+            self.fail(path, f"must be at most {NUMBER_MAX:g} in magnitude, got {x:g}")
         if positive and x <= 0:
             self.fail(path, f"must be > 0, got {x:g}")
         if nonnegative and x < 0:
