@@ -83,7 +83,10 @@ def cmd_plan(args) -> int:
     from jaxnav.maps import load_map
     grid = load_map(args.map, resolution=args.resolution)
     start, goal = _cell(args.start, "--start"), _cell(args.goal, "--goal")
-    planners = ["traditional", "improved"] if args.compare else [args.planner]
+    if args.compare and args.planner is not None:
+        raise UsageError("--compare runs traditional and improved; leave --planner out",
+                         field="--planner")
+    planners = ["traditional", "improved"] if args.compare else [args.planner or "improved"]
     results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance),
                           record_expanded=args.plot is not None)
                for name in planners}
@@ -160,6 +163,18 @@ def cmd_generate(args) -> int:
     from jaxnav.maps import generate, save_map
     if args.count < 1:
         raise UsageError(f"must be >= 1, got {args.count}", field="--count")
+    only = {"--size": ("uniform",), "--density": ("uniform",), "--size-m": ("warehouse",),
+            "--resolution": ("warehouse", "uniform"), "--scenarios": ("warehouse", "uniform")}
+    given = {"--size": args.size, "--density": args.density, "--size-m": args.size_m,
+             "--resolution": args.resolution, "--scenarios": args.scenarios or None}
+    for option, kinds in only.items():
+        if given[option] is not None and args.kind not in kinds:
+            raise UsageError(f"only for --kind {' or '.join(kinds)}, not {args.kind}",
+                             field=option)
+    if args.scenarios and args.format is not None:
+        raise UsageError("scenario files are JSON (jaxnav-scenario/1); --format is for maps",
+                         field="--format")
+    args.format = args.format or "map"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = {}
@@ -167,7 +182,9 @@ def cmd_generate(args) -> int:
         if args.resolution is not None:
             params["resolution"] = args.resolution
         if args.kind == "uniform":
-            params.update(width=args.size[0], height=args.size[1], density=args.density)
+            w, h = args.size or (50, 50)
+            params.update(width=w, height=h,
+                          density=0.25 if args.density is None else args.density)
         elif args.size_m is not None:
             params["size_m"] = tuple(args.size_m)
     if args.scenarios and args.kind in ("warehouse", "uniform"):
@@ -332,14 +349,20 @@ def cmd_verify(args) -> int:
 # ---------------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     out = Path(args.out)
-    for option, value in (("--seed", args.seed), ("--nav-seed", args.nav_seed)):
+    if not args.navigation:
+        for option, value in (("--count", args.count), ("--nav-seed", args.nav_seed)):
+            if value is not None:
+                raise UsageError("only with --navigation", field=option)
+    count = 200 if args.count is None else args.count
+    nav_seed = 7 if args.nav_seed is None else args.nav_seed
+    for option, value in (("--seed", args.seed), ("--nav-seed", nav_seed)):
         if value < 0:
             raise ConfigError(f"must be >= 0, got {value}", field=option)
     if args.navigation:
         from jaxnav.reproduce.navigation import run_navigation
-        if args.count < 1:
-            raise ConfigError(f"must be >= 1, got {args.count}", field="--count")
-        res = run_navigation(out, count=args.count, seed=args.nav_seed)
+        if count < 1:
+            raise ConfigError(f"must be >= 1, got {count}", field="--count")
+        res = run_navigation(out, count=count, seed=nav_seed)
         print(res["markdown"])
         print(f"jaxnav reproduce --navigation: table at {out / 'navigation.md'}",
               file=sys.stderr)
@@ -375,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--start", required=True, help="start cell X,Y")
     s.add_argument("--goal", required=True, help="goal cell X,Y")
     s.add_argument("--planner", choices=["traditional", "improved", "optimal"],
-                   default="improved", help="A* variant (default: improved)")
+                   default=None, help="A* variant (default: improved; not with --compare)")
     s.add_argument("--compare", action="store_true",
                    help="run traditional and improved side by side (like the paper's Fig. 5)")
     s.add_argument("--safety-distance", type=float, default=None,
@@ -407,14 +430,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, required=True)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", type=Path, required=True, help="output folder")
-    s.add_argument("--format", choices=["map", "npy", "yaml"], default="map",
-                   help="map file format (default: MovingAI .map)")
+    s.add_argument("--format", choices=["map", "npy", "yaml"], default=None,
+                   help="map file format (default: MovingAI .map; maps only)")
     s.add_argument("--resolution", type=float, default=None, help="cell size in metres")
-    s.add_argument("--size", type=int, nargs=2, default=(50, 50), metavar=("W", "H"),
+    s.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"),
                    help="uniform: map size in cells (default 50 50)")
     s.add_argument("--size-m", type=float, nargs=2, default=None, metavar=("W", "H"),
                    help="warehouse: map size in metres (default 24 24)")
-    s.add_argument("--density", type=float, default=0.25, help="uniform: obstacle density")
+    s.add_argument("--density", type=float, default=None,
+                   help="uniform: obstacle density (default 0.25)")
     s.add_argument("--scenarios", action="store_true",
                    help="write jaxnav-scenario/1 JSON files with moving obstacles")
     s.set_defaults(func=cmd_generate)
@@ -447,9 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--navigation", action="store_true",
                    help="only the four planners on generated warehouse scenarios, verified")
-    s.add_argument("--count", type=int, default=200,
+    s.add_argument("--count", type=int, default=None,
                    help="--navigation: scenarios (default 200)")
-    s.add_argument("--nav-seed", type=int, default=7,
+    s.add_argument("--nav-seed", type=int, default=None,
                    help="--navigation: generator seed (default 7)")
     s.set_defaults(func=cmd_reproduce)
 

@@ -207,3 +207,30 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert err.strip().splitlines()[-1] == "jaxnav: interrupted", err
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["generate", "--kind", "barn", "--scenarios", "--count", "1"], "--scenarios: only for"),
+    (["generate", "--kind", "warehouse", "--scenarios", "--format", "npy", "--count", "1"],
+     "--format: scenario files are JSON"),
+    (["generate", "--kind", "warehouse", "--size", "10", "10", "--count", "1"],
+     "--size: only for --kind uniform"),
+    (["generate", "--kind", "warehouse", "--density", "0.1", "--count", "1"],
+     "--density: only for --kind uniform"),
+    (["generate", "--kind", "uniform", "--size-m", "10", "10", "--count", "1"],
+     "--size-m: only for --kind warehouse"),
+    (["reproduce", "--quick", "--count", "5"], "--count: only with --navigation"),
+])
+def test_options_that_would_be_ignored_are_refused(tmp_path, capsys, argv, needle):
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_plan_compare_refuses_a_planner(tmp_path, capsys):
+    (tmp_path / "m.map").write_text("type octile\nheight 1\nwidth 3\nmap\n...\n")
+    assert main(["plan", str(tmp_path / "m.map"), "--start", "0,0", "--goal", "2,0",
+                 "--compare", "--planner", "optimal"]) == 2
+    _one_line_error(capsys, "--planner: --compare runs traditional and improved")
+    assert main(["plan", str(tmp_path / "m.map"), "--start", "0,0", "--goal", "2,0"]) == 0
+    assert capsys.readouterr().out.startswith("improved")
