@@ -83,7 +83,10 @@ class Grid:
                 raise MapFormatError(f"row {y} is not a string", file=file, field=field_name)
             if width is None:
                 width = len(row)
-            if len(row) != width or width == 0:
+            if width == 0:
+                raise MapFormatError(f"row {y} is empty: rows need at least one character",
+                                     file=file, field=field_name)
+            if len(row) != width:
                 raise MapFormatError(f"row {y} has {len(row)} characters, expected {width}"
                                      " (ragged rows)", file=file, field=field_name)
             bad = set(row) - FREE_CHARS - BLOCKED_CHARS

@@ -47,7 +47,8 @@ def load_params_file(path) -> DWAParams:
     """Read ``best.json`` or a flat ``.json``/``.toml`` parameter file."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError("file not found", file=path)
+        raise ConfigError("is a folder, expected a parameter file" if path.is_dir()
+                          else "file not found", file=path)
     text = path.read_text()
     try:
         if path.suffix.lower() == ".toml":

@@ -234,3 +234,19 @@ def test_plan_compare_refuses_a_planner(tmp_path, capsys):
     _one_line_error(capsys, "--planner: --compare runs traditional and improved")
     assert main(["plan", str(tmp_path / "m.map"), "--start", "0,0", "--goal", "2,0"]) == 0
     assert capsys.readouterr().out.startswith("improved")
+
+
+def test_folders_given_as_files_are_named_as_folders(tmp_path, capsys):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    (tmp_path / "d").mkdir()
+    assert main(["simulate", str(f), "--params", str(tmp_path / "d")]) == 2
+    _one_line_error(capsys, "is a folder, expected a parameter file")
+    assert main(["simulate", str(tmp_path / "d")]) == 2
+    _one_line_error(capsys, "is a folder, expected a scenario file")
+    d = json.loads(f.read_text())
+    d["map"] = {"rows": ["", ""], "resolution": 0.25}
+    (tmp_path / "e.json").write_text(json.dumps(d))
+    assert main(["simulate", str(tmp_path / "e.json")]) == 2
+    _one_line_error(capsys, "row 0 is empty")

@@ -171,6 +171,8 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError("file not found", file=path) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a folder, expected a scenario file", file=path) from None
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"cannot read: {e}", file=path) from None
     try:
@@ -320,7 +322,8 @@ def _map(v: _Validator, m, base_dir: Path) -> Grid:
         if not path.is_absolute():
             path = base_dir / path
         if not path.is_file():
-            v.fail("map.file", f"map file not found: {path}")
+            v.fail("map.file", f"{path} is a folder, expected a map file" if path.is_dir()
+                   else f"map file not found: {path}")
         from jaxnav.maps import load_map  # maps sits above grid; import on use
         try:
             grid = load_map(path, resolution=res)
