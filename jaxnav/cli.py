@@ -87,9 +87,14 @@ def cmd_plan(args) -> int:
         raise UsageError("--compare runs traditional and improved; leave --planner out",
                          field="--planner")
     planners = ["traditional", "improved"] if args.compare else [args.planner or "improved"]
-    results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance),
-                          record_expanded=args.plot is not None)
-               for name in planners}
+    try:
+        results = {name: plan(grid, start, goal, _astar_config(name, args.safety_distance),
+                              record_expanded=args.plot is not None)
+                   for name in planners}
+    except JaxnavError as e:  # a start or goal the map does not allow: name the option and map
+        if e.file is not None or e.field not in ("start", "goal"):
+            raise
+        raise JaxnavError(e.problem, file=args.map, field=f"--{e.field}") from None
     for name, res in results.items():
         if args.json:
             _print_json({"planner": name, "map": str(args.map), "start": start, "goal": goal,

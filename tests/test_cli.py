@@ -54,8 +54,10 @@ def test_scen_json_last_line_summary(bench):
     ("type octile\nheight 1\nwidth 3\nmap\n.x.\n", ["--start", "0,0", "--goal", "2,0"], "m.map"),
     ("type octile\nheight 1\nwidth 3\nmap\n...\n", ["--start", "a,0", "--goal", "2,0"],
      "--start"),
-    ("type octile\nheight 1\nwidth 3\nmap\n.@.\n", ["--start", "0,0", "--goal", "1,0"], "goal"),
-    ("type octile\nheight 1\nwidth 3\nmap\n...\n", ["--start", "0,5", "--goal", "1,0"], "start"),
+    ("type octile\nheight 1\nwidth 3\nmap\n.@.\n", ["--start", "0,0", "--goal", "1,0"],
+     "m.map: --goal"),
+    ("type octile\nheight 1\nwidth 3\nmap\n...\n", ["--start", "0,5", "--goal", "1,0"],
+     "m.map: --start"),
     ("type octile\nheight 1\nwidth 3\nmap\n...\n",
      ["--start", "0,0", "--goal", "1,0", "--safety-distance", "0.3"], "safety_distance"),
 ])
