@@ -339,8 +339,16 @@ def cmd_compare(args) -> int:
 # ---------------------------------------------------------------------------------- verify
 def cmd_verify(args) -> int:
     from jaxnav.verify import verify_results
-    report = verify_results(args.results, args.scenarios, substeps=args.substeps)
+    try:
+        report = verify_results(args.results, args.scenarios, substeps=args.substeps)
+    except JaxnavError as e:
+        if e.field == "substeps":
+            raise ConfigError(e.problem, field="--substeps") from None
+        raise
     s = report.summary()
+    if s["episodes"] == 0:
+        raise ConfigError("no episode results in the file (expected JSON lines from "
+                          "`jaxnav simulate --json`)", file=args.results)
     if args.json:
         _print_json(s)
     else:
@@ -517,7 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenarios", nargs="*", type=Path,
                    help="the scenario files (matched by name, else by order)")
     s.add_argument("--substeps", type=int, default=4,
-                   help="points checked between two trajectory rows (default 4)")
+                   help="points checked between two trajectory rows, 0 to 1000 (0: the rows "
+                        "only; default 4)")
     s.add_argument("--json", action="store_true", help="the summary as one JSON object")
     s.set_defaults(func=cmd_verify)
 

@@ -26,12 +26,21 @@ For every result it checks
     assert report.ok, report.problems
 
     jaxnav verify results.jsonl scenarios/*.json  # exit 1 when a claim does not hold
+
+Malformed input is a :class:`~jaxnav.errors.JaxnavError` naming the file, the line and the field
+(the command line: exit 2), never a verdict: a results line that is not an object, lacks
+``success``, ``collision`` or ``trajectory``, has a trajectory that is not a list of rows of 6
+finite numbers (t, x, y, theta, v, omega), or a ``goal_tolerance``, ``travel_time``,
+``path_length`` or ``min_clearance`` that is not a finite number (``min_clearance`` may be
+``null``: not reported, not checked); a scenario the checker cannot read or whose numbers are not
+finite; ``substeps`` outside ``0..MAX_SUBSTEPS``. Every check is written so that a NaN fails it.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +54,10 @@ PASSABLE = frozenset(".GS")
 #: Robot defaults when the scenario has no ``robot`` block (DESIGN §3: the paper's limits).
 ROBOT_DEFAULTS = dict(radius=0.3, v_max=1.0, v_min=0.0, omega_max=math.radians(20.0), a_max=0.2,
                       alpha_max=math.radians(50.0))
+#: The most points ``substeps`` may check between two trajectory rows (0: the rows only).
+MAX_SUBSTEPS = 1000
+#: Columns of a trajectory row as ``jaxnav simulate --json`` prints it.
+TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "v", "omega")
 
 
 @dataclass(frozen=True)
@@ -104,20 +117,85 @@ class _World:
     res: float  # m per cell
     start: np.ndarray  # (3,) x m, y m, theta rad
     goal: np.ndarray  # (2,) m
-    obstacles: list  # raw dicts (DESIGN §4)
+    obstacles: list  # checked dicts (DESIGN §4, see _obstacle): numbers as floats/arrays
     time_limit: float  # s
     robot: dict  # ROBOT_DEFAULTS with the scenario's overrides
     goal_tolerance: float | None
 
 
 def _read_map_rows(path: Path) -> list[str]:
-    lines = path.read_text().splitlines()
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise JaxnavError(f"cannot read the map: {getattr(e, 'strerror', None) or e}",
+                          file=str(path)) from None
     try:
         i = next(k for k, line in enumerate(lines) if line.strip() == "map")
     except StopIteration:
         raise JaxnavError("no 'map' line (not a MovingAI .map file)", file=str(path),
                           field="map") from None
     return [line for line in lines[i + 1:] if line.strip()]
+
+
+class _Bad(ValueError):
+    """A malformed value: ``field`` (a path into the JSON) and ``problem``; turned into a
+    :class:`JaxnavError` with the file (and line) by the caller."""
+
+    def __init__(self, field: str, problem: str):
+        self.field, self.problem = field, problem
+        super().__init__(f"{field}: {problem}")
+
+
+def _number(x, field: str, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """``x`` as a finite float, else :class:`_Bad` (a JSON number only: not a bool, a string or
+    null)."""
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise _Bad(field, f"expected a number, got {_show(x)}")
+    try:
+        f = float(x)
+    except (OverflowError, ValueError):
+        raise _Bad(field, "not a finite number") from None
+    if not math.isfinite(f):
+        raise _Bad(field, "not a finite number")
+    if positive and not f > 0:
+        raise _Bad(field, f"must be > 0, got {f}")
+    if nonnegative and not f >= 0:
+        raise _Bad(field, f"must be >= 0, got {f}")
+    return f
+
+
+def _show(x) -> str:
+    """A short description of a JSON value for an error message."""
+    if isinstance(x, (str, bool, type(None))):
+        text = json.dumps(x)
+        return text if len(text) <= 40 else text[:37] + "..."
+    return {dict: "an object", list: "a list"}.get(type(x), type(x).__name__)
+
+
+def _point(x, field: str) -> np.ndarray:
+    if not isinstance(x, (list, tuple)) or len(x) != 2:
+        raise _Bad(field, f"expected [x, y], got {_show(x)}")
+    return np.array([_number(c, f"{field}[{i}]") for i, c in enumerate(x)])
+
+
+def _obstacle(o, field: str) -> dict:
+    """A checked copy of an obstacle (DESIGN §4): a known kind, finite numbers."""
+    if not isinstance(o, dict):
+        raise _Bad(field, f"expected an object, got {_show(o)}")
+    kind = o.get("kind")
+    if kind not in ("linear", "sinusoidal", "static"):
+        raise _Bad(f"{field}.kind", f"expected linear, sinusoidal or static, got {_show(kind)}")
+    out = {"kind": kind, "position": _point(o.get("position"), f"{field}.position"),
+           "radius": _number(o.get("radius"), f"{field}.radius", nonnegative=True),
+           "appear_at": _number(o.get("appear_at", 0.0), f"{field}.appear_at")}
+    out["velocity"] = (np.zeros(2) if kind == "static"
+                       else _point(o.get("velocity"), f"{field}.velocity"))
+    if kind == "sinusoidal":
+        out["amplitude"] = _number(o.get("amplitude"), f"{field}.amplitude")
+        out["period"] = _number(o.get("period"), f"{field}.period", positive=True)
+        if not np.hypot(*out["velocity"]) > 0:
+            raise _Bad(f"{field}.velocity", "a sinusoidal obstacle needs a non-zero velocity")
+    return out
 
 
 def _load_world(path: Path) -> _World:
@@ -133,30 +211,38 @@ def _load_world(path: Path) -> _World:
             mp = Path(m["file"])
             rows = _read_map_rows(mp if mp.is_absolute() else path.parent / mp)
         blocked = np.array([[c not in PASSABLE for c in row] for row in rows], bool)
+        if blocked.ndim != 2 or blocked.size == 0:
+            raise _Bad("map.rows", "expected non-empty rows of equal length")
         robot = {**ROBOT_DEFAULTS, **d.get("robot", {})}
+        robot = {k: _number(robot[k], f"robot.{k}") for k in ROBOT_DEFAULTS}
         s, g = d["start"], d["goal"]
-        return _World(blocked=blocked, res=float(m["resolution"]),
-                      start=np.array([s["x"], s["y"], s.get("theta", 0.0)], float),
-                      goal=np.array([g["x"], g["y"]], float), obstacles=list(d["obstacles"]),
-                      time_limit=float(d["time_limit"]), robot=robot,
-                      goal_tolerance=d.get("goal_tolerance"))
-    except (KeyError, TypeError, ValueError) as e:
+        tolerance = d.get("goal_tolerance")
+        return _World(blocked=blocked,
+                      res=_number(m["resolution"], "map.resolution", positive=True),
+                      start=np.array([_number(s["x"], "start.x"), _number(s["y"], "start.y"),
+                                      _number(s.get("theta", 0.0), "start.theta")]),
+                      goal=np.array([_number(g["x"], "goal.x"), _number(g["y"], "goal.y")]),
+                      obstacles=[_obstacle(o, f"obstacles[{i}]")
+                                 for i, o in enumerate(d["obstacles"])],
+                      time_limit=_number(d["time_limit"], "time_limit"), robot=robot,
+                      goal_tolerance=None if tolerance is None
+                      else _number(tolerance, "goal_tolerance", positive=True))
+    except _Bad as e:
+        raise JaxnavError(e.problem, file=str(path), field=e.field) from None
+    except (KeyError, TypeError, ValueError, OSError) as e:
         raise JaxnavError(f"not a jaxnav-scenario/1 file the checker can read ({e!r})",
                           file=str(path)) from None
 
 
 def _obstacle_centres(o: dict, t: np.ndarray) -> np.ndarray:
     """(len(t), 2) m: DESIGN §4's motion laws."""
-    p0 = np.asarray(o["position"], float)
-    v = np.asarray(o.get("velocity", (0.0, 0.0)), float)
-    kind = o["kind"]
+    p0, v, kind = o["position"], o["velocity"], o["kind"]
     if kind == "static":
         return np.broadcast_to(p0, (len(t), 2)).copy()
     p = p0[None, :] + v[None, :] * t[:, None]
     if kind == "sinusoidal":
         n = np.array([-v[1], v[0]]) / np.hypot(*v)
-        p = p + (float(o["amplitude"]) * np.sin(2 * np.pi * t / float(o["period"])))[:, None] \
-            * n[None, :]
+        p = p + (o["amplitude"] * np.sin(2 * np.pi * t / o["period"]))[:, None] * n[None, :]
     return p
 
 
@@ -192,10 +278,10 @@ def _gaps(world: _World, t: np.ndarray, xy: np.ndarray, time_tol: float = 1e-3) 
     gap = _static_gap(world, xy)
     for o in world.obstacles:
         c = _obstacle_centres(o, t)
-        d = np.hypot(*(xy - c).T) - float(o["radius"])
-        present = t >= float(o.get("appear_at", 0.0)) - time_tol
+        d = np.hypot(*(xy - c).T) - o["radius"]
+        present = t >= o["appear_at"] - time_tol
         gap = np.where(present, np.minimum(gap, d), gap)
-    return gap - float(world.robot["radius"])
+    return gap - world.robot["radius"]
 
 
 def _arc(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: np.ndarray) -> np.ndarray:
@@ -212,118 +298,239 @@ def _wrap(a):
 
 
 # ------------------------------------------------------------------------------ checking
+@dataclass(frozen=True)
+class _Claim:
+    """One result as the checker reads it: the fields it uses, checked, numbers finite."""
+
+    success: bool
+    collision: bool
+    reason: str | None
+    trajectory: np.ndarray  # (N >= 1, 6): t s, x m, y m, theta rad, v m/s, omega rad/s
+    min_clearance: float | None  # m; None: not reported (null), not checked
+    goal_tolerance: float | None  # m; None: not in the result (the scenario's is used)
+    travel_time: float | None  # s; None: not in the result
+    path_length: float | None  # m; None: not in the result
+
+
+def _read_claim(result) -> _Claim:
+    """The fields of ``result`` the checker uses, else :class:`_Bad` naming the first bad one."""
+    if not isinstance(result, dict):
+        raise _Bad("", f"expected a JSON object (one episode result), got {_show(result)}")
+    flags = []
+    for name in ("success", "collision"):
+        if name not in result:
+            raise _Bad(name, "missing")
+        if not isinstance(result[name], (bool, np.bool_)):
+            raise _Bad(name, f"expected true or false, got {_show(result[name])}")
+        flags.append(bool(result[name]))
+    reason = result.get("reason")
+    if "reason" in result and not isinstance(reason, str):
+        raise _Bad("reason", f"expected a string, got {_show(reason)}")
+    tr = result.get("trajectory")
+    if tr is None:
+        raise _Bad("trajectory", "missing (the checker recomputes everything from it; `jaxnav "
+                   "simulate --json` prints it)")
+    if isinstance(tr, np.ndarray):
+        tr = tr.tolist()
+    if not isinstance(tr, (list, tuple)):
+        raise _Bad("trajectory", f"expected a list of rows [{', '.join(TRAJECTORY_COLUMNS)}], "
+                   f"got {_show(tr)}")
+    if not tr:
+        raise _Bad("trajectory", "empty: no rows to check")
+    for i, row in enumerate(tr):
+        if not isinstance(row, (list, tuple)) or len(row) != len(TRAJECTORY_COLUMNS):
+            got = f"{len(row)} values" if isinstance(row, (list, tuple)) else _show(row)
+            raise _Bad(f"trajectory[{i}]", f"expected a row of {len(TRAJECTORY_COLUMNS)} numbers "
+                       f"[{', '.join(TRAJECTORY_COLUMNS)}], got {got}")
+        for j, x in enumerate(row):
+            _number(x, f"trajectory[{i}][{j}]")
+    optional = {}
+    for name in ("goal_tolerance", "travel_time", "path_length", "min_clearance"):
+        if name not in result or (name == "min_clearance" and result[name] is None):
+            optional[name] = None
+        else:
+            optional[name] = _number(result[name], name, positive=name == "goal_tolerance")
+    return _Claim(success=flags[0], collision=flags[1], reason=reason,
+                  trajectory=np.array(tr, float), **optional)
+
+
+def _check_substeps(substeps) -> int:
+    if isinstance(substeps, bool) or not isinstance(substeps, numbers.Integral) \
+            or not 0 <= substeps <= MAX_SUBSTEPS:
+        raise JaxnavError(f"expected an integer from 0 (the rows only) to {MAX_SUBSTEPS}, got "
+                          f"{substeps!r}", field="substeps")
+    return int(substeps)
+
+
+def _bad_input(e: _Bad, file, where: str | None) -> JaxnavError:
+    return JaxnavError(e.problem, file=file, field=": ".join(p for p in (where, e.field) if p))
+
+
 def verify_episode(scenario: str | os.PathLike, result: dict, *, substeps: int = 4,
                    tol: Tolerances = Tolerances()) -> EpisodeCheck:
     """Check one episode ``result`` (a dict as ``jaxnav simulate --json`` prints) against its
-    ``scenario`` file. ``substeps``: points checked between two rows (0: rows only)."""
-    world = _load_world(Path(scenario))
+    ``scenario`` file. ``substeps``: points checked between two rows, 0 to
+    :data:`MAX_SUBSTEPS` (0: rows only). A malformed ``result`` or scenario, or a bad
+    ``substeps``, raises :class:`JaxnavError`."""
+    substeps = _check_substeps(substeps)
+    try:
+        claim = _read_claim(result)
+    except _Bad as e:
+        raise _bad_input(e, None, None) from None
+    return _check(str(scenario), _load_world(Path(scenario)), claim, substeps, tol)
+
+
+def _check(scenario: str, world: _World, claim: _Claim, substeps: int,
+           tol: Tolerances) -> EpisodeCheck:
+    """The verdict on one checked claim. Every comparison is written as "the claim holds when
+    ..." and negated, so that a NaN anywhere (an overflow of absurd but finite numbers) fails it
+    rather than passing silently; NumPy's floating-point warnings say nothing more, so are off."""
+    with np.errstate(all="ignore"):
+        return _check_claim(scenario, world, claim, substeps, tol)
+
+
+def _check_claim(scenario: str, world: _World, claim: _Claim, substeps: int,
+                 tol: Tolerances) -> EpisodeCheck:
     rb = world.robot
     problems = []
-    tr = np.asarray(result.get("trajectory") or [], float).reshape(-1, 6)
-    success, collision = bool(result["success"]), bool(result["collision"])
-    if result.get("reason") == "no_path" or len(tr) == 0:
+    tr = claim.trajectory
+    success, collision = claim.success, claim.collision
+    if claim.reason == "no_path":
         if success:
-            problems.append("success claimed without a trajectory")
-        return EpisodeCheck(str(scenario), success, collision, math.nan, math.nan, math.nan,
+            problems.append("success claimed for a no_path result (nothing was simulated)")
+        return EpisodeCheck(scenario, success, collision, math.nan, math.nan, math.nan,
                             problems)
     t, pose, v, w = tr[:, 0], tr[:, 1:4], tr[:, 4], tr[:, 5]
 
     # Start.
-    if abs(t[0]) > tol.time or np.any(np.abs(pose[0, :2] - world.start[:2]) > tol.pose) \
-            or abs(_wrap(pose[0, 2] - world.start[2])) > tol.pose:
+    if not (abs(t[0]) <= tol.time and np.all(np.abs(pose[0, :2] - world.start[:2]) <= tol.pose)
+            and abs(_wrap(pose[0, 2] - world.start[2])) <= tol.pose):
         problems.append(f"trajectory does not start at the scenario's start pose: {tr[0, :4]}")
     dt = np.diff(t)
-    if np.any(dt <= 0):
+    if not np.all(dt > 0):
         problems.append("trajectory times do not increase")
         dt = np.maximum(dt, 1e-9)
 
     # Kinematics.
     k = tol.kinematics
-    for name, bad in (("v > v_max", v > rb["v_max"] + k), ("v < v_min", v < rb["v_min"] - k),
-                      ("|omega| > omega_max", np.abs(w) > rb["omega_max"] + k),
-                      ("|dv| > a_max dt", np.abs(np.diff(v)) > rb["a_max"] * dt + k),
-                      ("|d omega| > alpha_max dt",
-                       np.abs(np.diff(w)) > rb["alpha_max"] * dt + k)):
-        if np.any(bad):
-            i = int(np.argmax(bad))
+    for name, good in (("v > v_max", v <= rb["v_max"] + k), ("v < v_min", v >= rb["v_min"] - k),
+                       ("|omega| > omega_max", np.abs(w) <= rb["omega_max"] + k),
+                       ("|dv| > a_max dt", np.abs(np.diff(v)) <= rb["a_max"] * dt + k),
+                       ("|d omega| > alpha_max dt",
+                        np.abs(np.diff(w)) <= rb["alpha_max"] * dt + k)):
+        if not np.all(good):
+            i = int(np.argmin(good))
             problems.append(f"{name} at row {i}")
     if len(tr) > 1:
         pred = _arc(pose[:-1], v[1:], w[1:], dt)
         err = np.abs(pred - pose[1:])
         err[:, 2] = np.abs(_wrap(pred[:, 2] - pose[1:, 2]))
-        if np.any(err > tol.pose):
-            i = int(np.argmax(err.max(axis=1)))
+        if not np.all(err <= tol.pose):
+            i = int(np.argmax(np.where(np.isnan(err), np.inf, err).max(axis=1)))  # the worst
             problems.append(f"pose at row {i + 1} is not the unicycle arc under its control "
-                            f"(off by {err[i].max():.4g})")
+                            f"(off by {np.max(err[i]):.4g})")
 
-    # Clearance at the rows and between them.
+    # Clearance at the rows and between them (np.min, unlike min(), keeps a NaN).
     gap_rows = _gaps(world, t, pose[:, :2], tol.time)
-    min_rows = float(gap_rows.min())
-    min_between = min_rows
+    min_rows = float(np.min(gap_rows))
+    mins = [min_rows]
     if substeps > 0 and len(tr) > 1:
         fr = np.arange(1, substeps + 1) / (substeps + 1)
-        tt = (t[:-1, None] + fr[None, :] * dt[:, None]).reshape(-1)
-        base = np.repeat(pose[:-1], substeps, axis=0)
-        sub = _arc(base, np.repeat(v[1:], substeps), np.repeat(w[1:], substeps),
-                   (fr[None, :] * dt[:, None]).reshape(-1))
-        min_between = min(min_rows, float(_gaps(world, tt, sub[:, :2], tol.time).min()))
-    reported = result.get("min_clearance")
-    if reported is not None and abs(float(reported) - min_rows) > tol.clearance:
-        problems.append(f"min_clearance {float(reported):.4f} m but {min_rows:.4f} m "
+        block = max(1, 65536 // substeps)  # rows per batch: at most 65536 points at a time
+        for lo in range(0, len(tr) - 1, block):
+            hi = min(lo + block, len(tr) - 1)
+            h = (fr[None, :] * dt[lo:hi, None]).reshape(-1)
+            tt = np.repeat(t[lo:hi], substeps) + h
+            sub = _arc(np.repeat(pose[lo:hi], substeps, axis=0),
+                       np.repeat(v[lo + 1:hi + 1], substeps), np.repeat(w[lo + 1:hi + 1], substeps),
+                       h)
+            mins.append(float(np.min(_gaps(world, tt, sub[:, :2], tol.time))))
+    min_between = float(np.min(mins))
+    reported = claim.min_clearance
+    if reported is not None and not abs(reported - min_rows) <= tol.clearance:
+        problems.append(f"min_clearance {reported:.4f} m but {min_rows:.4f} m "
                         f"recomputed from the trajectory")
 
     # Outcome.
-    tolerance = float(result.get("goal_tolerance") or world.goal_tolerance or 0.0)
+    tolerance = (claim.goal_tolerance if claim.goal_tolerance is not None
+                 else world.goal_tolerance or 0.0)
     final = float(np.hypot(*(pose[-1, :2] - world.goal)))
     if success:
-        if final > tolerance + tol.goal:
+        if not final <= tolerance + tol.goal:
             problems.append(f"success but the last pose is {final:.3f} m from the goal "
                             f"(tolerance {tolerance:.3f} m)")
-        if min_between < -tol.clearance:
+        if not min_between >= -tol.clearance:
             where = "between rows" if min_rows >= -tol.clearance else "at a row"
             problems.append(f"success but the robot overlaps something {where} "
                             f"(clearance {min_between:.4f} m)")
-        if t[-1] > world.time_limit + tol.time:
+        if not t[-1] <= world.time_limit + tol.time:
             problems.append(f"success after the time limit ({t[-1]:.1f} > {world.time_limit} s)")
-    if collision and min_rows > tol.clearance:
+    if collision and not min_rows <= tol.clearance:
         problems.append(f"collision claimed but the trajectory keeps {min_rows:.4f} m clear")
-    if "travel_time" in result and abs(float(result["travel_time"]) - t[-1]) > tol.time:
-        problems.append(f"travel_time {result['travel_time']} but the trajectory ends at "
+    if claim.travel_time is not None and not abs(claim.travel_time - t[-1]) <= tol.time:
+        problems.append(f"travel_time {claim.travel_time} but the trajectory ends at "
                         f"{t[-1]:.3f} s")
     length = float(np.sum(np.hypot(*np.diff(pose[:, :2], axis=0).T)))
-    if "path_length" in result and abs(float(result["path_length"]) - length) > 1e-2 + 1e-3 * length:
-        problems.append(f"path_length {result['path_length']:.3f} m but the trajectory is "
+    if claim.path_length is not None \
+            and not abs(claim.path_length - length) <= 1e-2 + 1e-3 * length:
+        problems.append(f"path_length {claim.path_length:.3f} m but the trajectory is "
                         f"{length:.3f} m")
-    return EpisodeCheck(str(scenario), success, collision, min_rows, min_between, final,
-                        problems)
+    return EpisodeCheck(scenario, success, collision, min_rows, min_between, final, problems)
 
 
 def verify_results(results: str | os.PathLike | list, scenarios=None, *, substeps: int = 4,
                    tol: Tolerances = Tolerances()) -> VerifyReport:
     """Check every result of a JSON-lines file (or a list of dicts) against its scenario file:
     the result's ``scenario`` field when it names a file, else the file in ``scenarios`` with
-    that name (stem), else the one at the same position."""
+    that name (stem), else the one at the same position. Every line is read and checked for
+    form before any is verified: a malformed one raises :class:`JaxnavError` naming the file,
+    the line (``result N`` for a list) and the field."""
+    substeps = _check_substeps(substeps)
+    file = None
     if isinstance(results, (str, os.PathLike)):
         path = Path(results)
-        rows = []
+        file = str(path)
         try:
             lines = path.read_text().splitlines()
-        except OSError as e:
-            raise JaxnavError(f"cannot read: {e.strerror}", file=str(path)) from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise JaxnavError(f"cannot read: {getattr(e, 'strerror', None) or e}",
+                              file=file) from None
+        rows, where = [], []
         for i, line in enumerate(lines):
             if line.strip():
                 try:
                     rows.append(json.loads(line))
-                except ValueError:
-                    raise JaxnavError(f"line {i + 1} is not JSON", file=str(path)) from None
+                except ValueError as e:
+                    raise JaxnavError(f"not JSON ({getattr(e, 'msg', e)})", file=file,
+                                      field=f"line {i + 1}") from None
+                except RecursionError:
+                    raise JaxnavError("not JSON the checker can read (nested too deeply)",
+                                      file=file, field=f"line {i + 1}") from None
+                where.append(f"line {i + 1}")
     else:
         rows = list(results)
-    files = _match_scenarios(rows, scenarios)
-    return VerifyReport([verify_episode(f, r, substeps=substeps, tol=tol)
-                         for r, f in zip(rows, files)])
+        where = [f"result {i + 1}" for i in range(len(rows))]
+    for r, at in zip(rows, where):
+        if not isinstance(r, dict):
+            raise JaxnavError(f"expected a JSON object (one episode result), got {_show(r)}",
+                              file=file, field=at)
+    files = _match_scenarios(rows, scenarios, where, file)
+    claims = []
+    for r, at in zip(rows, where):
+        try:
+            claims.append(_read_claim(r))
+        except _Bad as e:
+            raise _bad_input(e, file, at) from None
+    worlds = {}
+    for f in files:
+        if f not in worlds:
+            worlds[f] = _load_world(f)
+    return VerifyReport([_check(str(f), worlds[f], c, substeps, tol)
+                         for c, f in zip(claims, files)])
 
 
-def _match_scenarios(rows: list[dict], scenarios) -> list[Path]:
+def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None,
+                     file: str | None = None) -> list[Path]:
     """The scenario file of each result: its ``scenario`` field when that is a file, else the
     given file whose name (stem) it is, else the given file at the same position."""
     given = [Path(s) for s in (scenarios or [])]
@@ -334,13 +541,18 @@ def _match_scenarios(rows: list[dict], scenarios) -> list[Path]:
     out = []
     for i, r in enumerate(rows):
         label = str(r.get("scenario", ""))
-        if label and Path(label).is_file():
+        try:
+            named = bool(label) and Path(label).is_file()
+        except (OSError, ValueError):  # a name the file system cannot hold (a NUL byte)
+            named = False
+        if named:
             out.append(Path(label))
         elif Path(label).stem in by_stem:
             out.append(by_stem[Path(label).stem])
         elif len(given) == len(rows):
             out.append(given[i])
         else:
-            raise JaxnavError(f"no scenario file for result {i + 1} ({label!r}): pass the "
-                              f"scenario files", field="scenario")
+            at = where[i] if where else f"result {i + 1}"
+            raise JaxnavError(f"no scenario file for {label!r}: pass the scenario files",
+                              file=file, field=f"{at}: scenario")
     return out

@@ -252,3 +252,12 @@ def test_folders_given_as_files_are_named_as_folders(tmp_path, capsys):
     (tmp_path / "e.json").write_text(json.dumps(d))
     assert main(["simulate", str(tmp_path / "e.json")]) == 2
     _one_line_error(capsys, "row 0 is empty")
+
+
+def test_verify_an_empty_results_file_is_bad_input(tmp_path, capsys):
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    f = save_scenario(room_scenarios(1, 0, time_limit=2.0)[0][0], tmp_path / "s.json")
+    (tmp_path / "r.jsonl").write_text("")
+    assert main(["verify", str(tmp_path / "r.jsonl"), str(f)]) == 2
+    _one_line_error(capsys, "no episode results in the file")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from jaxnav.cli import main
+from jaxnav.errors import JaxnavError
 from jaxnav.verify import verify_episode, verify_results
 
 CORRIDOR = {
@@ -136,3 +137,147 @@ def test_bad_input_is_a_clear_error(tmp_path, capsys):
     f.write_text('{"scenario": "nowhere", "success": true}\n')
     assert main(["verify", str(f)]) == 2
     assert "scenario" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ bad input
+def _success_result():
+    """The straight run claimed as a success: valid, with a goal tolerance that reaches it."""
+    r = _straight_result()
+    r.update(success=True, reason="goal", goal_tolerance=7.0)
+    return r
+
+
+def _cli_verify(tmp_path, capsys, lines, *args):
+    """``jaxnav verify`` on these results lines and the corridor scenario: (status, stderr)."""
+    f = tmp_path / "res.jsonl"
+    f.write_text("".join(line + "\n" for line in lines))
+    capsys.readouterr()
+    status = main(["verify", str(f), str(tmp_path / "corridor.json"), *args])
+    return status, capsys.readouterr().err
+
+
+def _assert_one_line(err, *parts):
+    assert err.count("\n") == 1 and err.startswith("jaxnav: error: "), err
+    assert "internal error" not in err and "Traceback" not in err, err
+    for part in parts:
+        assert part in err, (part, err)
+
+
+def test_a_valid_success_holds_up_on_the_command_line(corridor, tmp_path, capsys):
+    status, err = _cli_verify(tmp_path, capsys, [json.dumps(_success_result())])
+    assert status == 0 and err == ""
+
+
+@pytest.mark.parametrize("rows, field", [
+    (slice(1, -1), "trajectory[1][1]"),  # x and y of every row but the first and the last
+    (slice(5, 6), "trajectory[5][1]"),  # a single x
+])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_trajectory_is_bad_input(corridor, tmp_path, capsys, rows, field, value):
+    r = _success_result()
+    for row in r["trajectory"][rows]:
+        row[1] = row[2] = value
+    status, err = _cli_verify(tmp_path, capsys, [json.dumps(r)])  # NaN / Infinity tokens
+    assert status == 2
+    _assert_one_line(err, "res.jsonl: line 1: " + field, "not a finite number")
+    with pytest.raises(JaxnavError, match=r"trajectory\[\d+\]\[1\]: not a finite number"):
+        verify_episode(corridor, r)
+
+
+def _without(key):
+    return lambda r: {k: v for k, v in r.items() if k != key}
+
+
+@pytest.mark.parametrize("make, field, problem", [
+    (lambda r: [1, 2], "line 3", "expected a JSON object"),
+    (lambda r: "corridor", "line 3", "expected a JSON object"),
+    (lambda r: {**r, "trajectory": [[0, 1, 2]]}, "line 3: trajectory[0]", "6 numbers"),
+    (lambda r: {**r, "trajectory": "x"}, "line 3: trajectory", "expected a list of rows"),
+    (lambda r: {**r, "trajectory": []}, "line 3: trajectory", "empty"),
+    (lambda r: {**r, "trajectory": [[0, 1.5, 2.5, 0, 0, "0"]]}, "line 3: trajectory[0][5]",
+     "expected a number"),
+    (lambda r: {**r, "trajectory": [[True, 1.5, 2.5, 0, 0, 0]]}, "line 3: trajectory[0][0]",
+     "expected a number"),
+    (lambda r: {**r, "trajectory": [None]}, "line 3: trajectory[0]", "6 numbers"),
+    (_without("trajectory"), "line 3: trajectory", "missing"),
+    (lambda r: {**r, "trajectory": None}, "line 3: trajectory", "missing"),
+    (_without("success"), "line 3: success", "missing"),
+    (lambda r: {**r, "collision": "no"}, "line 3: collision", "expected true or false"),
+    (lambda r: {**r, "goal_tolerance": None}, "line 3: goal_tolerance", "expected a number"),
+    (lambda r: {**r, "goal_tolerance": -1.0}, "line 3: goal_tolerance", "must be > 0"),
+    (lambda r: {**r, "travel_time": "4"}, "line 3: travel_time", "expected a number"),
+    (lambda r: {**r, "path_length": None}, "line 3: path_length", "expected a number"),
+    (lambda r: {**r, "min_clearance": math.nan}, "line 3: min_clearance", "not a finite"),
+    (lambda r: {**r, "reason": 3}, "line 3: reason", "expected a string"),
+], ids=["list", "string", "short-row", "trajectory-string", "trajectory-empty", "string-value",
+        "bool-value", "null-row", "no-trajectory", "null-trajectory", "no-success",
+        "collision-string", "null-goal-tolerance", "negative-goal-tolerance", "travel-time-string",
+        "null-path-length", "nan-min-clearance", "reason-number"])
+def test_a_malformed_results_line_is_bad_input(corridor, tmp_path, capsys, make, field,
+                                               problem):
+    """Line 3 (after a valid line and a blank one) is malformed: exit 2 and one line naming the
+    file, the line and the field, before any result is verified."""
+    good = json.dumps(_success_result())
+    status, err = _cli_verify(tmp_path, capsys, [good, "", json.dumps(make(_success_result()))])
+    assert status == 2
+    _assert_one_line(err, f"res.jsonl: {field}: ", problem)
+
+
+def test_a_null_min_clearance_is_not_reported_not_bad(corridor):
+    """``jaxnav simulate --json`` prints a non-finite value as null: nothing claimed to check."""
+    r = {**_success_result(), "min_clearance": None}
+    assert verify_episode(corridor, r).ok
+
+
+@pytest.mark.parametrize("substeps", ["-1", "1001", "100000000"])
+def test_substeps_out_of_range_is_bad_input(corridor, tmp_path, capsys, substeps):
+    status, err = _cli_verify(tmp_path, capsys, [json.dumps(_success_result())],
+                              "--substeps", substeps)
+    assert status == 2
+    _assert_one_line(err, "substeps", substeps, "0", "1000")
+    with pytest.raises(JaxnavError, match="substeps"):
+        verify_episode(corridor, _success_result(), substeps=int(substeps))
+
+
+@pytest.mark.parametrize("substeps", ["0", "1000"])
+def test_substeps_at_the_ends_of_the_range(corridor, tmp_path, capsys, substeps):
+    status, err = _cli_verify(tmp_path, capsys, [json.dumps(_success_result())],
+                              "--substeps", substeps)
+    assert status == 0 and err == ""
+
+
+@pytest.mark.parametrize("corrupt, field", [
+    (lambda s: s["start"].__setitem__("x", math.nan), "start.x"),
+    (lambda s: s.__setitem__("obstacles", [{"kind": "static", "position": [3.0, math.inf],
+                                            "radius": 0.1}]), "obstacles[0].position[1]"),
+    (lambda s: s["robot"].__setitem__("v_max", math.nan), "robot.v_max"),
+], ids=["start", "obstacle", "robot"])
+def test_a_non_finite_scenario_is_bad_input(tmp_path, capsys, corrupt, field):
+    scn = copy.deepcopy(CORRIDOR)
+    scn["robot"] = {}
+    corrupt(scn)
+    (tmp_path / "corridor.json").write_text(json.dumps(scn))
+    status, err = _cli_verify(tmp_path, capsys, [json.dumps(_success_result())])
+    assert status == 2
+    _assert_one_line(err, f"corridor.json: {field}: not a finite number")
+
+
+def test_nan_fails_every_check_it_reaches(corridor):
+    """Past the input checks a NaN can still come from an overflow; each comparison is written so
+    that it fails then. Fed a NaN trajectory directly, a success does not hold up."""
+    from jaxnav.verify import Tolerances, _check, _Claim, _load_world
+    tr = np.array(_success_result()["trajectory"])
+    tr[1:-1, 1:3] = np.nan
+    claim = _Claim(success=True, collision=False, reason="goal", trajectory=tr,
+                   min_clearance=0.2, goal_tolerance=7.0, travel_time=float(tr[-1, 0]),
+                   path_length=1.64)
+    check = _check("corridor", _load_world(corridor), claim, 4, Tolerances())
+    assert not check.ok
+    for message in ("unicycle arc", "min_clearance", "overlaps", "path_length"):
+        assert any(message in p for p in check.problems), (message, check.problems)
+    tr[-1, 1:3] = np.nan  # and the goal distance
+    check = _check("corridor", _load_world(corridor), claim, 0, Tolerances())
+    assert any("from the goal" in p for p in check.problems), check.problems
+    collided = _Claim(**{**claim.__dict__, "success": False, "collision": True})
+    problems = _check("corridor", _load_world(corridor), collided, 4, Tolerances()).problems
+    assert any("collision claimed" in p for p in problems), problems
