@@ -206,3 +206,87 @@ def test_every_shipped_sweep_file_is_valid():
             assert all(_method_config(cfg, m).method for m in cfg["methods"]), f
         else:
             assert load_sweep_config(f).method in ("grid", "random", "gradient"), f
+
+
+@pytest.mark.parametrize("gen,name,value,field", [
+    ("warehouse", "time_base_s", "ten", "time_base_s"),
+    ("warehouse", "time_factor", [1.5], "time_factor"),
+    ("warehouse", "time_factor", -1.0, "time_factor"),
+    ("warehouse", "a_max", 0.0, "a_max"),  # a division by zero in the generator
+    ("warehouse", "walls", "yes", "walls"),  # a string is truthy: not a boolean
+    ("warehouse", "walls", 1, "walls"),
+    ("warehouse", "size_m", [10.0], "size_m"),
+    ("warehouse", "size_m", 10.0, "size_m"),
+    ("warehouse", "size_m", [10.0, "x"], "size_m[1]"),
+    ("warehouse", "speed", [0.8, 0.2], "speed"),
+    ("warehouse", "radius", [0.3, float("nan")], "radius[1]"),
+    ("warehouse", "n_obstacles", [1.5, 3], "n_obstacles[0]"),  # would be truncated to 1
+    ("warehouse", "n_obstacles", [3, 1], "n_obstacles"),
+    ("warehouse", "max_tries", 2.0, "max_tries"),
+    ("warehouse", "clutter_density", True, "clutter_density"),
+    ("warehouse", "orientation", "diagonal", "orientation"),
+    ("warehouse", "with_labels", True, "with_labels"),  # the sweep needs the scenarios only
+    ("warehouse", "density", 0.2, "density"),  # uniform's, not warehouse's
+    ("uniform", "width", 20.5, "width"),
+    ("uniform", "border_walls", "no", "border_walls"),
+    ("uniform", "keep_free", [[1, 2], [3]], "keep_free[1]"),
+])
+def test_generator_options_are_type_checked(gen, name, value, field):
+    with pytest.raises(ConfigError) as e:
+        parse_sweep_config(base(**{"scenarios.generator": gen, f"scenarios.options.{name}":
+                                   value}), file="s.toml")
+    assert e.value.field == f"scenarios.options.{field}" and e.value.file == "s.toml", str(e.value)
+
+
+def test_valid_generator_options_keep_their_hash():
+    opts = {"size_m": [14.0, 14], "time_base_s": 10, "time_factor": 1.5, "walls": False,
+            "n_obstacles": [0, 2], "orientation": "vertical", "speed": [0.2, 0.8]}
+    cfg = parse_sweep_config(base(**{"scenarios.options": dict(opts)}))
+    assert dict(cfg.scenarios.options) == opts  # as written (the hash of older sweeps holds)
+    u = parse_sweep_config(base(**{"scenarios.generator": "uniform", "scenarios.options": {
+        "width": 12, "height": 10, "density": 0.1, "keep_free": [[0, 0], [11, 9]],
+        "border_walls": True}}))
+    assert u.scenarios.generator == "uniform"
+    with pytest.raises(ConfigError) as e:  # BARN worlds are not generated: no options
+        parse_sweep_config(base(**{"scenarios.generator": "barn", "scenarios.count": 2,
+                                   "scenarios.options": {"walls": True}}))
+    assert e.value.field == "scenarios.options"
+
+
+def test_option_table_matches_the_generators():
+    """Every keyword jaxnav.sweep.evaluate.load_scenarios passes on has a type in the config."""
+    import inspect
+
+    from jaxnav import maps
+    from jaxnav.sim.generator import generate_scenarios
+    from jaxnav.sweep.config import generator_options
+    own = set(inspect.signature(generate_scenarios).parameters)
+    for gen, fn in (("warehouse", maps.warehouse), ("uniform", maps.uniform)):
+        names = (own | set(inspect.signature(fn).parameters)) - {"kind", "count", "seed",
+                                                                 "map_params"}
+        assert set(generator_options(gen)) == names, gen
+
+
+def test_comparison_options_are_type_checked(tmp_path):
+    from jaxnav.sweep.compare import load_compare_config
+    text = """
+[scenarios]
+generator = "warehouse"
+count = 2
+seed = 0
+[scenarios.options]
+walls = "yes"
+[test]
+count = 2
+seed = 1
+[objective]
+success = 1.0
+[methods.grid]
+method = "grid"
+[methods.grid.space]
+alpha = [0.05]
+"""
+    (tmp_path / "c.toml").write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_compare_config(tmp_path / "c.toml")
+    assert e.value.field == "scenarios.options.walls" and e.value.file.endswith("c.toml")

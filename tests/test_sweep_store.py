@@ -282,3 +282,211 @@ def test_sweep_bench_reports_throughput_memory_and_its_profile(tmp_path):
     assert r["profile_s"]["first_block"] > 0  # the compilation alone takes seconds
     assert all(v >= 0 for v in r["profile_s"].values())
     assert 0 <= r["success_rate"] <= 1 and r["mean_steps"] > 0
+
+
+# ------------------------------------------------------------------ damaged folders on --resume
+def _copy_of_reference(tmp_path, reference, name):
+    import shutil
+    _, res, _ = reference
+    out = tmp_path / name
+    shutil.copytree(res.out_dir, out)
+    return out
+
+
+def test_resume_recomputes_damaged_chunks_and_says_so(tmp_path, reference, capsys):
+    cfg, _, ref = reference
+    out = _copy_of_reference(tmp_path, reference, "damaged")
+    store.chunk_path(out, 1).write_bytes(b"garbage\n")  # not Parquet at all
+    p4 = store.chunk_path(out, 4)
+    p4.write_bytes(p4.read_bytes()[:300])  # truncated
+    store.chunk_path(out, 6).write_bytes(store.chunk_path(out, 2).read_bytes())  # other rows
+    with pytest.raises(ConfigError) as e:  # reading it names the file
+        load_results(out)
+    assert e.value.file.endswith("chunk-00001.parquet") and "damaged" in str(e.value)
+    capsys.readouterr()
+    res = run_sweep(cfg, out, resume=True, evaluator=SyntheticEvaluator(), plots=False)
+    assert res.chunks_run == 3 and res.chunks_skipped == 11 and res.episodes_run == 60
+    pd.testing.assert_frame_equal(load_results(out), ref)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "damaged" in ln]
+    assert len(lines) == 1, lines
+    for name in ("chunk-00001.parquet", "chunk-00004.parquet", "chunk-00006.parquet"):
+        assert name in lines[0]
+    assert not list(out.rglob(".*.tmp-*"))
+    # --quiet: the same repair, nothing on stderr
+    store.chunk_path(out, 0).write_bytes(b"")
+    res = run_sweep(cfg, out, resume=True, quiet=True, evaluator=SyntheticEvaluator(),
+                    plots=False)
+    assert res.chunks_run == 1 and capsys.readouterr().err == ""
+    pd.testing.assert_frame_equal(load_results(out), ref)
+
+
+@pytest.mark.parametrize("text,field", [
+    ("[1]", None), ('"manifest"', None), ("{}", "config_hash"),
+    ('{"config_hash": 3}', "config_hash"),
+    (None, "chunk_plan"),  # the sweep's own manifest less its chunk plan
+    ("plan:x", "chunk_plan.n_points"), ("resumed:x", "resumed_at"),
+])
+def test_resume_refuses_a_manifest_it_cannot_use(tmp_path, reference, text, field):
+    cfg, _, _ = reference
+    out = _copy_of_reference(tmp_path, reference, "badmanifest")
+    m = json.loads((out / "manifest.json").read_text())
+    if text is None:
+        del m["chunk_plan"]
+        text = json.dumps(m)
+    elif text == "plan:x":
+        m["chunk_plan"]["n_points"] = "x"
+        text = json.dumps(m)
+    elif text == "resumed:x":
+        m["resumed_at"] = "yesterday"
+        text = json.dumps(m)
+    (out / "manifest.json").write_text(text)
+    before = snapshot(out)
+    with pytest.raises(ConfigError) as e:
+        run_sweep(cfg, out, resume=True, quiet=True, evaluator=SyntheticEvaluator())
+    assert e.value.file.endswith("manifest.json") and e.value.field == field, str(e.value)
+    assert snapshot(out) == before
+    with pytest.raises(ConfigError) as e:  # without --resume: refused too
+        run_sweep(cfg, out, quiet=True, evaluator=SyntheticEvaluator())
+    assert e.value.file.endswith("manifest.json")
+    assert snapshot(out) == before
+
+
+def test_cli_resume_with_a_list_as_manifest_exits_2(tmp_path, reference):
+    cfg, _, _ = reference
+    out = _copy_of_reference(tmp_path, reference, "climanifest")
+    (out / "manifest.json").write_text("[1]\n")
+    before = snapshot(out)
+    env = dict(os.environ, JAX_PLATFORMS="cpu", JAXNAV_CACHE_DIR="off")
+    r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(cfg), "--out", str(out),
+                        "--resume"], check=False, capture_output=True, text=True, env=env)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "manifest.json" in lines[0] and "not a sweep manifest" in lines[0]
+    assert snapshot(out) == before
+
+
+def test_corrupt_plan_cache_is_planned_again(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from jaxnav.sweep import evaluate
+    calls = []
+
+    def fake_plan_all(scenarios, configs, cfg, key):
+        calls.append(key)
+        return evaluate.PlanSet(np.array([True, False]), [np.ones((3, 2)), np.zeros((0, 2))],
+                                np.array([2.5, np.nan]), np.array([7, 9]),
+                                np.array([0.1, np.nan]))
+    monkeypatch.setattr(evaluate, "_plan_all", fake_plan_all)
+    cfg = SimpleNamespace(planner="improved", astar_safety_distance="robot")
+
+    def prepared():
+        return evaluate.Prepared(names=["a", "b"], seeds=np.zeros(2, np.int64),
+                                 data=SimpleNamespace(scenario_key="k", scenarios=[], configs=[]),
+                                 cache_dir=str(tmp_path / "cache"))
+    key = evaluate.PlanKey(None, 0.2)
+    first = evaluate.plans_for(prepared(), cfg, key)
+    (path,) = (tmp_path / "cache").glob("plans-*.npz")
+    good = path.read_bytes()
+    assert evaluate.plans_for(prepared(), cfg, key).expanded.tolist() == [7, 9]
+    assert len(calls) == 1  # read back from the file
+    damaged = [good[:100], b"garbage", b"", good[:-40],
+               np.lib.format.magic(1, 0) + good[8:200]]  # truncated, not a zip, an .npy header
+    buf = __import__("io").BytesIO()
+    np.savez(buf, found=np.ones(3, bool), counts=np.array([5]), flat=np.zeros((1, 2)),
+             length=np.ones(3), expanded=np.ones(3), margin=np.ones(3))
+    damaged.append(buf.getvalue())  # a zip whose arrays do not fit together
+    for i, data in enumerate(damaged):
+        path.write_bytes(data)
+        ps = evaluate.plans_for(prepared(), cfg, key)
+        assert len(calls) == 2 + i, i
+        assert ps.found.tolist() == first.found.tolist()
+        assert [k.shape for k in ps.key_nodes] == [(3, 2), (0, 2)]
+        assert path.read_bytes() == good  # replaced by a good file
+
+
+# ------------------------------------------------------------------ jaxnav compare refusals
+COMPARE_TOML = """
+name = "tiny-compare"
+reference = "grid"
+[scenarios]
+generator = "warehouse"
+count = 2
+seed = 21
+[scenarios.options]
+size_m = [14.0, 14.0]
+[test]
+count = 2
+seed = 22
+[objective]
+success = 1.0
+[baselines]
+paper = true
+defaults = true
+[methods.grid]
+method = "grid"
+[methods.grid.space]
+alpha = [0.05]
+"""
+
+
+@pytest.mark.parametrize("status,same_config,resume", [
+    ("complete", False, False), ("complete", False, True),  # the grid's space changed
+    ("running", True, False),  # an interrupted tuning sweep, no --resume
+])
+def test_compare_refusal_writes_nothing(tmp_path, status, same_config, resume):
+    """A comparison whose tuning store refuses it is refused before the test scenarios, the
+    baselines' best.json or their test evaluations are written."""
+    from jaxnav.sweep.compare import _method_config, load_compare_config, run_comparison
+    cfg_path = write_cfg(tmp_path, COMPARE_TOML, "c.toml")
+    out = tmp_path / "out"
+    grid = _method_config(load_compare_config(cfg_path), "grid")
+    h = grid.config_hash() if same_config else "0" * 64
+    (out / "grid" / "chunks").mkdir(parents=True)
+    store.atomic_write_json(out / "grid" / "manifest.json",
+                            {"config_hash": h, "status": status,
+                             "chunk_plan": {"n_points": 1, "n_scenarios": 2,
+                                            "chunk_episodes": 2}})
+    (out / "test" / "paper").mkdir(parents=True)
+    store.atomic_write_json(out / "test" / "paper" / "manifest.json",
+                            {"config_hash": "1" * 64, "status": "complete"})
+    before = snapshot(out)
+    dirs = sorted(p for p in out.rglob("*") if p.is_dir())
+    with pytest.raises(ConfigError) as e:
+        run_comparison(cfg_path, out, resume=resume, quiet=True)
+    assert e.value.file == os.fspath(out / "grid" / "manifest.json"), str(e.value)
+    if not resume:
+        assert "--out" in str(e.value)
+        if same_config:
+            assert "--resume" in str(e.value)
+    assert snapshot(out) == before
+    assert sorted(p for p in out.rglob("*") if p.is_dir()) == dirs
+
+
+def test_gradient_resume_refuses_a_damaged_chunk_or_checkpoint(tmp_path):
+    """A gradient run's past evaluation cannot be redone alone: a damaged chunk (or checkpoint)
+    refuses the resume, naming the file, before anything is written."""
+    from jaxnav.sweep.config import parse_sweep_config
+    cfg = parse_sweep_config({
+        "scenarios": {"generator": "warehouse", "count": 4, "seed": 0},
+        "search": {"method": "gradient", "space": {"alpha": {"lo": 0.01, "hi": 0.3}},
+                   "gradient": {"steps": 1, "batch_size": 1, "holdout_count": 1}}})
+    out = tmp_path / "g"
+    store.atomic_write_json(out / "manifest.json", {"config_hash": cfg.config_hash(),
+                                                    "status": "complete"})
+    store.write_chunk(out, 0, {"point_id": np.zeros(1, np.int64),
+                               "scenario_id": np.zeros(1, np.int64)})
+    (out / "gradient_state.npz").write_bytes(b"PK\x03\x04 truncated")
+    store.chunk_path(out, 1).write_bytes(b"garbage")
+    before = snapshot(out)
+    with pytest.raises(ConfigError) as e:
+        run_sweep(cfg, out, resume=True, quiet=True)
+    assert e.value.file.endswith("gradient_state.npz"), str(e.value)
+    assert snapshot(out) == before
+    (out / "gradient_state.npz").unlink()
+    store.atomic_write_json(out / "manifest.json", {"config_hash": cfg.config_hash(),
+                                                    "status": "running"})
+    before = snapshot(out)
+    with pytest.raises(ConfigError) as e:
+        run_sweep(cfg, out, resume=True, quiet=True)
+    assert e.value.file.endswith("chunk-00001.parquet") and "damaged" in str(e.value)
+    assert snapshot(out) == before

@@ -219,32 +219,38 @@ def _fmt(m, lo=None, hi=None, digits=3):
 
 
 # ------------------------------------------------------------------------------ the run
-def _test_scenarios(cfg: dict, out: Path, quiet: bool) -> str:
-    """The test set as files (written once); returns the absolute glob."""
+def _test_scenarios(cfg: dict, out: Path, quiet: bool):
+    """The test set: ``(absolute glob, write)``, where ``write()`` writes the generated files
+    once (a no-op when they are there already or the test set is files). The scenarios are
+    generated here, before anything is written, so a generator error leaves no trace."""
     test = cfg["test"]
     if "files" in test:
         pat = test["files"]
-        return pat if os.path.isabs(pat) else os.fspath(Path(cfg["_dir"]) / pat)
+        return (pat if os.path.isabs(pat) else os.fspath(Path(cfg["_dir"]) / pat)), lambda: None
     from jaxnav.sim.generator import write_scenarios
     from jaxnav.sweep.evaluate import load_scenarios
     folder = out / "scenarios" / "test"
     stamp = out / "scenarios" / "test-source.json"  # what the folder was generated from
     sc = dict(cfg["scenarios"], count=test["count"], seed=test["seed"])
     key = json.dumps(sc, sort_keys=True)
-    if not (stamp.is_file() and stamp.read_text() == key):
-        if not quiet:
-            print(f"jaxnav compare: writing {test['count']} test scenarios (seed "
-                  f"{test['seed']}) to {folder}", file=sys.stderr)
-        view = _parse(_sweep_dict(cfg, {"method": "grid", "space": {"alpha": [0.05]}}, "test",
-                                  sc), cfg, "test")
-        scenarios, _ = load_scenarios(view)
+    pattern = os.fspath(folder.resolve() / "*.json")
+    if stamp.is_file() and stamp.read_text() == key:
+        return pattern, lambda: None
+    if not quiet:
+        print(f"jaxnav compare: writing {test['count']} test scenarios (seed "
+              f"{test['seed']}) to {folder}", file=sys.stderr)
+    view = _parse(_sweep_dict(cfg, {"method": "grid", "space": {"alpha": [0.05]}}, "test",
+                              sc), cfg, "test")
+    scenarios, _ = load_scenarios(view)
+
+    def write():
         folder.mkdir(parents=True, exist_ok=True)
         for p in folder.glob("*.json"):
             p.unlink()
         write_scenarios(scenarios, folder)
         from jaxnav.sweep.store import atomic_write_text
         atomic_write_text(stamp, key)
-    return os.fspath(folder.resolve() / "*.json")
+    return pattern, write
 
 
 def _evaluate_on_test(cfg: dict, name: str, params: dict, pattern: str, out: Path,
@@ -258,20 +264,63 @@ def _evaluate_on_test(cfg: dict, name: str, params: dict, pattern: str, out: Pat
     sweep = _parse(d, cfg, f"test.{name}")
     dest = out / "test" / name
     from jaxnav.sweep import store
+    from jaxnav.sweep.runner import check_sweep_dir
     done = store.read_manifest(dest)
     same = done is not None and done.get("config_hash") == sweep.config_hash()
+    if same:
+        try:
+            check_sweep_dir(sweep, dest, True)
+        except ConfigError:  # a manifest damaged by hand: redo the evaluation
+            same = False
     if done is not None and not same:
         import shutil
         shutil.rmtree(dest)  # ours: the evaluation of parameters that have changed since
     return run_sweep(sweep, dest, resume=same, quiet=True, plots=False)
 
 
+def _finished(dest: Path, sweep) -> bool:
+    """``dest`` holds this tuning sweep, complete (reused without ``resume``)."""
+    from jaxnav.sweep import store
+    old = store.read_manifest(dest)
+    return (old is not None and old.get("status") == "complete"
+            and old.get("config_hash") == sweep.config_hash())
+
+
+def _check_stores(cfg: dict, out: Path, rows: list, resume: bool) -> None:
+    """Raise the ``ConfigError`` that some store under ``out`` would raise part-way through the
+    run -- a tuning sweep already there and unfinished without ``resume``, one whose config has
+    changed, a manifest that is not one, a file where a folder goes -- before anything is
+    written. Test evaluations of other parameters are recomputed (ours to replace), so for them
+    only what could not be replaced refuses: an unreadable manifest, chunks without one."""
+    from jaxnav.sweep import store
+    from jaxnav.sweep.runner import check_sweep_dir
+    if out.exists() and not out.is_dir():
+        raise ConfigError("exists and is not a folder", file=out)
+    for name in rows:
+        dest = out / name
+        if dest.exists() and not dest.is_dir():
+            raise ConfigError("exists and is not a folder", file=dest)
+        if name not in BASELINES:
+            sweep = _method_config(cfg, name)
+            check_sweep_dir(sweep, dest, resume or _finished(dest, sweep))
+        test = out / "test" / name
+        if test.exists() and not test.is_dir():
+            raise ConfigError("exists and is not a folder", file=test)
+        if store.read_manifest(test) is None and store.finished_chunks(test):
+            raise ConfigError("holds chunk files but no manifest.json: not a test evaluation "
+                              "this driver wrote; choose another --out", file=test)
+
+
 def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bool = False,
                    methods=None) -> ComparisonResult:
     """Run the comparison in ``config_path`` into ``out_dir`` (default ``out/compare/<stem>``).
 
-    ``resume`` continues interrupted tuning sweeps (finished ones are reused either way when
-    ``resume`` is set); test evaluations already complete with the same parameters are reused.
+    A tuning sweep already complete with the same config is reused, with or without ``resume``
+    (so rerunning a comparison only redoes what changed); ``resume`` also continues an
+    interrupted one -- without it, an unfinished tuning sweep in ``out_dir`` is refused, as
+    ``jaxnav sweep`` refuses one. A tuning sweep whose config changed is refused either way.
+    Test evaluations already complete with the same parameters are reused; those of other
+    parameters are recomputed. Every refusal (``ConfigError``) comes before anything is written.
     ``methods``: a subset of the rows to run (default all).
     """
     import pandas as pd
@@ -283,7 +332,6 @@ def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bo
     cfg = load_compare_config(config_path)
     out = Path(out_dir) if out_dir is not None else Path("out") / "compare" / Path(
         config_path).stem
-    out.mkdir(parents=True, exist_ok=True)
     rows_wanted = [b for b in BASELINES if cfg.get("baselines", {}).get(b, True)]
     rows_wanted += list(cfg["methods"])
     if methods is not None:
@@ -292,7 +340,11 @@ def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bo
             raise ConfigError(f"no such row(s) {unknown} (rows: {', '.join(rows_wanted)})",
                               field="methods")
         rows_wanted = [r for r in rows_wanted if r in methods or r == cfg["reference"]]
-    pattern = _test_scenarios(cfg, out, quiet)
+    # every store this run would write, checked before any is: a refusal changes no file
+    _check_stores(cfg, out, rows_wanted, resume)
+    pattern, write_test_scenarios = _test_scenarios(cfg, out, quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    write_test_scenarios()
 
     entries = {}
     runs = {}
@@ -310,10 +362,7 @@ def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bo
             dest = out / name
             if not quiet:
                 print(f"jaxnav compare: tuning {name} ({sweep.method})", file=sys.stderr)
-            old = store.read_manifest(dest)
-            finished = (old is not None and old.get("status") == "complete"
-                        and old.get("config_hash") == sweep.config_hash())
-            res = run_sweep(sweep, dest, resume=resume or finished, quiet=quiet)
+            res = run_sweep(sweep, dest, resume=resume or _finished(dest, sweep), quiet=quiet)
             runs[name] = res
             best = res.best
             params = best["params"]

@@ -490,10 +490,10 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
     seed = v.int(t.get("seed", 0), "scenarios.seed", lo=0)
     options = t.get("options", {})
     v.table(options, "scenarios.options")
-    for k, x in options.items():
-        if isinstance(x, float) and not math.isfinite(x):
-            raise ConfigError(f"must be finite, got {x}", file=v.file,
-                              field=f"scenarios.options.{k}")
+    if options and gen == "barn":
+        v.fail("the barn worlds take no generator options (only warehouse and uniform do)",
+               "scenarios.options")
+    _check_options(v, gen, options)
     data_dir = None
     if gen == "barn":
         if count > BARN_WORLDS:
@@ -520,6 +520,105 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
                           field="scenarios.data_dir")
     return ScenarioSpec(generator=gen, count=count, seed=seed, data_dir=data_dir,
                         options=tuple(sorted(options.items())))
+
+
+# ------------------------------------------------------------------------------ generator options
+# [scenarios.options]: keyword arguments of jaxnav.sim.generator.generate_scenarios and of the
+# map generator it calls (jaxnav.maps.warehouse / uniform), each with its type: ("number", lo,
+# strict) = a finite number >= lo (> lo if strict); ("int", lo); ("bool",); ("pair", positive,
+# ordered) = two finite numbers (each > 0 if positive; low <= high if ordered); ("count_pair",) =
+# two integers 0 <= low <= high; ("choice", options); ("cells",) = a list of [x, y] integer cells.
+# The generators check ranges too (errors mapped to scenarios.options.NAME by
+# jaxnav.sweep.evaluate.load_scenarios); checking types here catches what they would let through
+# (a string is truthy, [1.5] is not a number) and fails before anything runs.
+_GENERATE_OPTIONS: dict[str, tuple] = {
+    "n_obstacles": ("count_pair",), "appearing": ("count_pair",),
+    "speed": ("pair", True, True), "radius": ("pair", True, True),
+    "nominal_speed": ("pair", True, True), "appearing_radius": ("pair", True, True),
+    "min_distance_m": ("number", 0.0, False), "robot_radius": ("number", 0.0, True),
+    "clearance_margin": ("number", 0.0, False), "a_max": ("number", 0.0, True),
+    "time_base_s": ("number", 0.0, False), "time_factor": ("number", 0.0, False),
+    "goal_tolerance": ("number", 0.0, True), "max_tries": ("int", 1),
+    "appear_clearance": ("number", 0.0, False), "pass_margin": ("number", 0.0, False),
+    "wall_margin": ("number", 0.0, False), "with_labels": ("bool",),
+}
+_MAP_OPTIONS: dict[str, dict[str, tuple]] = {
+    "warehouse": {
+        "size_m": ("pair", True, False), "resolution": ("number", 0.0, True),
+        "aisle_width_m": ("number", 0.0, True), "rack_depth_m": ("number", 0.0, True),
+        "rack_length_m": ("number", 0.0, True), "cross_aisle_m": ("number", 0.0, True),
+        "loading_area_m": ("number", 0.0, False), "clutter_density": ("fraction",),
+        "clutter_size_m": ("pair", True, True), "walls": ("bool",),
+        "orientation": ("choice", ("random", "horizontal", "vertical")),
+        "min_passage_m": ("number", 0.0, True),
+    },
+    "uniform": {
+        "width": ("int", 1), "height": ("int", 1), "density": ("fraction",),
+        "resolution": ("number", 0.0, True), "keep_free": ("cells",), "border_walls": ("bool",),
+    },
+}
+
+
+def generator_options(generator: str) -> dict[str, tuple]:
+    """The ``[scenarios.options]`` a ``warehouse`` or ``uniform`` sweep may set, with their types
+    (see ``_GENERATE_OPTIONS``)."""
+    return {**_GENERATE_OPTIONS, **_MAP_OPTIONS[generator]}
+
+
+def _check_options(v: _Validator, gen: str, options: dict) -> None:
+    """Each ``[scenarios.options]`` key known to the generator and of its type."""
+    if gen not in _MAP_OPTIONS:
+        return
+    known = generator_options(gen)
+    for name, x in options.items():
+        key = f"scenarios.options.{name}"
+        kind = known.get(name)
+        if kind is None:
+            v.fail(f"unknown option of the {gen} generator (known: "
+                   f"{', '.join(sorted(known))})", key)
+        tag = kind[0]
+        if tag == "number":
+            lo, strict = kind[1], kind[2]
+            x = v.number(x, key)
+            if x < lo or (strict and x == lo):
+                v.fail(f"must be {'>' if strict else '>='} {lo:g}, got {x:g}", key)
+        elif tag == "fraction":
+            x = v.number(x, key)
+            if not 0.0 <= x <= 1.0:
+                v.fail(f"must lie in [0, 1], got {x:g}", key)
+        elif tag == "int":
+            v.int(x, key, lo=kind[1])
+        elif tag == "bool":
+            if not isinstance(x, bool):
+                v.fail(f"must be true or false, got {x!r}", key)
+            if name == "with_labels" and x:
+                v.fail("a sweep needs the scenarios only: leave with_labels out (or false)",
+                       key)
+        elif tag == "choice":
+            v.choice(x, key, kind[1])
+        elif tag in ("pair", "count_pair"):
+            if not isinstance(x, list) or len(x) != 2:
+                v.fail(f"must be a pair [low, high] of "
+                       f"{'integers' if tag == 'count_pair' else 'numbers'}, got {x!r}", key)
+            if tag == "count_pair":
+                a, b = (v.int(y, f"{key}[{i}]", lo=0) for i, y in enumerate(x))
+                if a > b:
+                    v.fail(f"low ({a}) > high ({b})", key)
+                continue
+            a, b = (v.number(y, f"{key}[{i}]") for i, y in enumerate(x))
+            for i, y in enumerate((a, b)):
+                if kind[1] and y <= 0:
+                    v.fail(f"must be > 0, got {y:g}", f"{key}[{i}]")
+            if kind[2] and a > b:
+                v.fail(f"low ({a:g}) > high ({b:g})", key)
+        elif tag == "cells":
+            if not isinstance(x, list):
+                v.fail(f"must be a list of [x, y] integer cells, got {x!r}", key)
+            for i, c in enumerate(x):
+                if not isinstance(c, list) or len(c) != 2:
+                    v.fail(f"must be an [x, y] integer cell, got {c!r}", f"{key}[{i}]")
+                for y in c:
+                    v.int(y, f"{key}[{i}]", lo=0)
 
 
 def _parse_space(v: _Validator, t, method: str, base: dict) -> list[Dimension]:

@@ -22,6 +22,7 @@ import hashlib
 import io
 import math
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -159,11 +160,24 @@ class PlanSet:
 
     @classmethod
     def from_file(cls, path) -> PlanSet:
-        with np.load(path, allow_pickle=False) as z:
-            counts, flat = z["counts"], z["flat"]
+        """Read :meth:`to_bytes`'s file; one whose arrays do not fit together is a ValueError
+        (a truncated or damaged one raises what ``numpy.load`` raises: OSError, ValueError,
+        EOFError or ``zipfile.BadZipFile``)."""
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise ValueError("not a plan cache (.npz) file")
+        with z:
+            counts, flat = np.asarray(z["counts"]), np.asarray(z["flat"])
+            found, length, expanded, margin = (np.asarray(z[k]) for k in
+                                               ("found", "length", "expanded", "margin"))
+            s = len(counts)
+            if (counts.ndim != 1 or flat.ndim != 2 or flat.shape[1] != 2
+                    or (counts < 0).any() or int(counts.sum()) != len(flat)
+                    or any(a.shape != (s,) for a in (found, length, expanded, margin))):
+                raise ValueError("plan cache arrays do not fit together")
             offs = np.concatenate([[0], np.cumsum(counts)])
-            nodes = [flat[offs[i]:offs[i + 1]] for i in range(len(counts))]
-            return cls(z["found"], nodes, z["length"], z["expanded"], z["margin"])
+            nodes = [flat[offs[i]:offs[i + 1]] for i in range(s)]
+            return cls(found, nodes, length, expanded, margin)
 
     @classmethod
     def from_plans(cls, plans) -> PlanSet:
@@ -258,8 +272,8 @@ def plans_for(prepared: Prepared, cfg, key: PlanKey) -> PlanSet:
                 if len(ps.found) == prepared.n_scenarios:
                     prepared.cache[ck] = ps
                     return ps
-            except (OSError, ValueError, KeyError):
-                pass  # unreadable: plan again
+            except (OSError, ValueError, KeyError, IndexError, EOFError, zipfile.BadZipFile):
+                pass  # unreadable (truncated, not a zip, damaged member): plan again
     ps = _plan_all(data.scenarios, data.configs, cfg, key)
     if path is not None:
         from jaxnav.sweep.store import atomic_write_bytes

@@ -61,6 +61,7 @@ import itertools
 import math
 import sys
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -338,9 +339,10 @@ def _load_state(out: Path, opt_template):
             leaves, treedef = jax.tree.flatten(opt_template)
             new = [np.asarray(f[f"opt_{i}"]).astype(np.asarray(x).dtype).reshape(np.shape(x))
                    for i, x in enumerate(leaves)]
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
+            zipfile.BadZipFile) as e:
         raise ConfigError(f"unreadable gradient checkpoint: {e}", file=p) from None
-    if meta.get("format") != STATE_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
         raise ConfigError("not a gradient checkpoint", file=p)
     meta["z"] = z
     return meta, jax.tree.unflatten(treedef, new)
@@ -365,7 +367,30 @@ def load_gradient_log(out_dir):
     p = Path(out_dir) / LOG
     if not p.is_file():
         raise ConfigError("no gradient_log.parquet (not a gradient run?)", file=Path(out_dir))
-    return pq.read_table(p).to_pandas()
+    import pyarrow as pa
+    try:
+        return pq.read_table(p).to_pandas()
+    except (OSError, pa.ArrowException) as e:
+        raise ConfigError(f"damaged gradient log ({type(e).__name__})", file=p) from None
+
+
+def check_gradient_dir(cfg: SweepConfig, out: Path, resume: bool) -> dict | None:
+    """:func:`jaxnav.sweep.runner.check_sweep_dir` for a gradient search: the old manifest,
+    None, or a ``ConfigError``; writes nothing. A chunk file (a past hard evaluation) that
+    cannot be read refuses the resume: unlike a grid point, one evaluation cannot be redone
+    alone (it depends on the optimisation before it)."""
+    old = store.check_resume(out, cfg.config_hash(), resume)
+    if old is not None:
+        if old.get("status") == "complete" or (out / STATE).is_file():
+            _final_counts(out)  # what finishing (or resuming) reads: damaged -> refused here
+        for k in sorted(store.finished_chunks(out)):
+            try:
+                store.read_chunk_table(out, k)
+            except ConfigError as e:
+                raise ConfigError(f"{e.problem}: a gradient run cannot redo one past "
+                                  "evaluation; restore the file or start again in another "
+                                  "--out", file=e.file) from None
+    return old
 
 
 # ------------------------------------------------------------------------------ the run
@@ -394,7 +419,7 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
         raise ConfigError("exists and is not a folder", file=out)
     chash = cfg.config_hash()
     manifest_path = out / store.MANIFEST
-    old = store.check_resume(out, chash, resume)
+    old = check_gradient_dir(cfg, out, resume)
 
     reparam = Reparam.from_space(cfg.space)
     outers = outer_points(cfg.space)
@@ -494,9 +519,18 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
 
 
 def _final_counts(out: Path) -> dict:
+    """The checkpoint's counters; a missing or damaged checkpoint is a ``ConfigError``."""
     import json
-    with np.load(out / STATE, allow_pickle=False) as f:
-        meta = json.loads(bytes(f["meta"]).decode())
+    p = out / STATE
+    try:
+        with np.load(p, allow_pickle=False) as f:
+            meta = json.loads(bytes(f["meta"]).decode())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
+            zipfile.BadZipFile) as e:
+        raise ConfigError(f"unreadable gradient checkpoint ({type(e).__name__}: {e})",
+                          file=p) from None
+    if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
+        raise ConfigError("not a gradient checkpoint", file=p)
     return meta
 
 

@@ -146,6 +146,29 @@ def _versions() -> dict:
             "python": platform.python_version(), "host": platform.node(), "devices": devices}
 
 
+def check_sweep_dir(cfg: SweepConfig, out_dir, resume: bool) -> dict | None:
+    """Whether ``cfg`` may run in ``out_dir`` (with ``resume``), decided without writing: the old
+    manifest to resume, None for a fresh folder, or the ``ConfigError`` :func:`run_sweep` would
+    raise (a file in the way, a sweep already there without ``resume``, a changed config, a
+    manifest that is not one or whose chunk plan does not fit the config). Grid/random and
+    gradient alike (:func:`jaxnav.sweep.gradient.check_gradient_dir`)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("exists and is not a folder", file=out)
+    if cfg.method == "gradient":
+        from jaxnav.sweep.gradient import check_gradient_dir
+        return check_gradient_dir(cfg, out, resume)
+    old = store.check_resume(out, cfg.config_hash(), resume)
+    if old is not None:
+        manifest_path = out / store.MANIFEST
+        plan = store.plan_from_manifest(old, manifest_path)
+        n_points = len(parameter_points(cfg)["alpha"])
+        if (plan.n_points, plan.n_scenarios) != (n_points, cfg.scenarios.n_scenarios):
+            raise ConfigError("chunk plan does not match the config", file=manifest_path,
+                              field="chunk_plan")
+    return old
+
+
 def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str = "local",
               quiet: bool = False, *, evaluator=None, ray_address: str | None = None,
               plots: bool = True) -> SweepResult:
@@ -193,19 +216,26 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
     manifest_path = out / store.MANIFEST
 
     # ---- decide before writing anything: a refusal leaves the folder exactly as it was
-    old = store.check_resume(out, chash, resume)
+    old = check_sweep_dir(cfg, out, resume)
     if old is not None:
-        plan = ChunkPlan.from_dict(old["chunk_plan"])
-        if (plan.n_points, plan.n_scenarios) != (n_points, cfg.scenarios.n_scenarios):
-            raise ConfigError("chunk plan does not match the config", file=manifest_path,
-                              field="chunk_plan")
+        plan = store.plan_from_manifest(old, manifest_path)
     else:
         plan = make_chunk_plan(cfg, n_points, evaluator.bytes_per_episode(cfg))
 
     done = {k for k in store.finished_chunks(out) if k < plan.n_chunks}
+    # A chunk file that cannot be read (or holds other rows than the plan's) is not finished:
+    # it is computed again and replaced atomically, like any pending chunk.
+    damaged = store.damaged_chunks(out, plan, done) if old is not None else {}
+    done -= set(damaged)
     pending = [k for k in range(plan.n_chunks) if k not in done]
     done_eps = sum(len(plan.chunk(k)[0]) for k in done)
     progress = Progress(plan.total, done_eps, quiet=quiet)
+    if damaged:  # one line, whatever the number
+        what = "; ".join(f"{store.chunk_path(out, k).name}: {why}"
+                         for k, why in sorted(damaged.items())[:3])
+        more = f"; and {len(damaged) - 3} more" if len(damaged) > 3 else ""
+        progress.message(f"{len(damaged)} damaged chunk file(s) in {out / store.CHUNK_DIR} "
+                         f"({what}{more}): computing them again")
     prepared = None
     if pending:
         # Scenarios are generated or loaded before anything is written: a problem found here

@@ -23,7 +23,11 @@ simulated (soft and hard) and ``held_out`` the held-out figures -- and adds::
 Every file is written to a temporary name in the same folder (``.NAME.tmp-PID``), flushed,
 fsync'ed and moved over the final name with :func:`os.replace`, then the folder is fsync'ed: a
 reader sees the old file or the new one, never half of one. A chunk file that exists is
-therefore complete, which is all ``--resume`` needs to know.
+therefore complete, which is all ``--resume`` needs to know -- unless something other than the
+sweep damaged it: ``--resume`` reads every chunk file first and computes again (and replaces,
+atomically) any that cannot be read or holds other rows than the chunk plan's, saying so on
+stderr (:func:`damaged_chunks`). A manifest that is not a JSON object, or lacks what resuming
+reads (``config_hash``, ``chunk_plan``), is a ``ConfigError`` naming it; nothing is written then.
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ import json
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from jaxnav.sweep.space import ChunkPlan
 
 CHUNK_DIR = "chunks"
 MANIFEST = "manifest.json"
@@ -124,19 +132,118 @@ def write_chunk(out_dir, k: int, columns: dict) -> Path:
 
 def read_chunk(out_dir, k: int):
     """One chunk as a pandas DataFrame."""
+    return read_chunk_table(out_dir, k).to_pandas()
+
+
+def read_chunk_table(out_dir, k: int):
+    """Chunk ``k`` as a ``pyarrow.Table``; a damaged file (not Parquet, truncated, unreadable) is
+    a ``ConfigError`` naming it."""
+    from jaxnav.errors import ConfigError
+    p = chunk_path(out_dir, k)
+    try:
+        return _read_table(p)
+    except _ChunkDamaged as e:
+        raise ConfigError(f"damaged chunk file ({e})", file=p) from None
+
+
+class _ChunkDamaged(Exception):
+    pass
+
+
+def _read_table(p: Path):
+    import pyarrow as pa
     import pyarrow.parquet as pq
-    return pq.read_table(chunk_path(out_dir, k)).to_pandas()
+    try:
+        return pq.read_table(p)
+    except (OSError, pa.ArrowException) as e:  # ArrowInvalid: bad magic bytes, truncated ...
+        # "Could not open Parquet input source '<path>': Parquet magic bytes not found in
+        # footer. Either the file is corrupted or ..." -> "Parquet magic bytes not found in footer"
+        text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        text = re.sub(r"^Could not open Parquet input source '.*?':\s*", "", text)
+        text = text.split(". ")[0].rstrip(".").replace(os.fspath(p), "")
+        why = f"{type(e).__name__}: {text}" if text else type(e).__name__
+        raise _ChunkDamaged(why if len(why) <= 120 else why[:117] + "...") from None
+
+
+def damaged_chunks(out_dir, plan, ks) -> dict[int, str]:
+    """Which of the chunk files ``ks`` are not what chunk ``k`` of ``plan`` wrote: ``{k: why}``
+    for files that cannot be read as Parquet, or whose ``(point_id, scenario_id)`` rows are not
+    the plan's (:meth:`jaxnav.sweep.space.ChunkPlan.chunk`). Reads each file; writes nothing.
+
+    Chunks are written atomically, so a sweep never leaves such a file itself; a disk fault, a
+    copy gone wrong or a hand edit can. ``--resume`` computes them again.
+    """
+    import numpy as np
+    bad = {}
+    for k in sorted(ks):
+        try:
+            t = _read_table(chunk_path(out_dir, k))
+        except _ChunkDamaged as e:
+            bad[k] = str(e)
+            continue
+        pid, sid = plan.chunk(k)
+        if not {"point_id", "scenario_id"} <= set(t.column_names):
+            bad[k] = "no point_id / scenario_id column"
+        elif t.num_rows != len(pid):
+            bad[k] = f"{t.num_rows} rows, the chunk plan has {len(pid)}"
+        elif not (np.array_equal(t.column("point_id").to_numpy(), pid)
+                  and np.array_equal(t.column("scenario_id").to_numpy(), sid)):
+            bad[k] = "its rows are not the chunk plan's"
+    return bad
 
 
 def read_manifest(out_dir) -> dict | None:
+    """``manifest.json`` of ``out_dir`` (None if there is none); one that is not valid JSON or
+    not a JSON object is a ``ConfigError`` naming it."""
     p = Path(out_dir) / MANIFEST
     if not p.is_file():
         return None
     from jaxnav.errors import ConfigError
     try:
-        return json.loads(p.read_text())
+        data = json.loads(p.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"unreadable manifest: {e}", file=p) from None
+    except OSError as e:
+        raise ConfigError(f"cannot read the manifest: {e.strerror or e}", file=p) from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"not a sweep manifest: the JSON is a {type(data).__name__}, not an "
+                          "object", file=p)
+    return data
+
+
+def _check_manifest_fields(old: dict, path: Path) -> None:
+    """What every resume reads from an old manifest, checked before anything is written."""
+    from jaxnav.errors import ConfigError
+    h = old.get("config_hash")
+    if not isinstance(h, str) or not h:
+        raise ConfigError("missing or not a string: not a manifest this driver wrote (choose "
+                          "another --out)", file=path, field="config_hash")
+    r = old.get("resumed_at", [])
+    if not isinstance(r, list):
+        raise ConfigError(f"must be a list of times, got {type(r).__name__}", file=path,
+                          field="resumed_at")
+    st = old.get("status")
+    if st is not None and not isinstance(st, str):
+        raise ConfigError(f"must be a string, got {st!r}", file=path, field="status")
+
+
+def plan_from_manifest(old: dict, path) -> ChunkPlan:
+    """The chunk plan an old manifest stores; missing or malformed: a ``ConfigError`` naming the
+    manifest and ``chunk_plan``."""
+    from jaxnav.errors import ConfigError
+    from jaxnav.sweep.space import ChunkPlan
+    d = old.get("chunk_plan")
+    if not isinstance(d, dict):
+        raise ConfigError("missing or not a table: this manifest cannot be resumed (choose "
+                          "another --out)", file=path, field="chunk_plan")
+    vals = {}
+    for k in ("n_points", "n_scenarios", "chunk_episodes"):
+        x = d.get(k)
+        if isinstance(x, bool) or not isinstance(x, int) or x < 1:
+            raise ConfigError(f"must be an integer >= 1, got {x!r}", file=path,
+                              field=f"chunk_plan.{k}")
+        vals[k] = x
+    return ChunkPlan(**vals)
 
 
 def check_resume(out_dir, config_hash: str, resume: bool) -> dict | None:
@@ -149,10 +256,17 @@ def check_resume(out_dir, config_hash: str, resume: bool) -> dict | None:
     manifest_path = out / MANIFEST
     old = read_manifest(out)
     if old is not None:
+        _check_manifest_fields(old, manifest_path)
+        same = old["config_hash"] == config_hash
+        if not resume and not same:
+            raise ConfigError(
+                f"already holds a sweep of another config (manifest {old['config_hash'][:12]}, "
+                f"now {config_hash[:12]}): choose another --out (or restore that config and "
+                "pass --resume)", file=manifest_path, field="config_hash")
         if not resume:
             raise ConfigError("already holds a sweep; pass --resume to continue it or choose "
                               "another --out", file=manifest_path)
-        if old.get("config_hash") != config_hash:
+        if not same:
             raise ConfigError(
                 f"config changed since this sweep started (manifest "
                 f"{str(old.get('config_hash'))[:12]}, now {config_hash[:12]}): restore the config "
@@ -169,7 +283,6 @@ def load_results(out_dir):
     Works on a sweep still running or interrupted (the chunks written so far).
     """
     import pandas as pd
-    import pyarrow.parquet as pq
 
     from jaxnav.errors import ConfigError
 
@@ -180,8 +293,10 @@ def load_results(out_dir):
             raise ConfigError("not a sweep folder (no manifest.json, no chunks)", file=out_dir)
         manifest = read_manifest(out_dir) or {}
         cols = manifest.get("columns")
-        return pd.DataFrame(columns=cols or ["point_id", "scenario_id"])
-    tables = [pq.read_table(chunk_path(out_dir, k)) for k in ks]
+        if not (isinstance(cols, list) and cols and all(isinstance(c, str) for c in cols)):
+            cols = ["point_id", "scenario_id"]
+        return pd.DataFrame(columns=cols)
+    tables = [read_chunk_table(out_dir, k) for k in ks]
     import pyarrow as pa
     df = pa.concat_tables(tables).to_pandas()
     return df.sort_values(["point_id", "scenario_id"], kind="stable").reset_index(drop=True)
