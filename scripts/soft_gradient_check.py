@@ -31,24 +31,16 @@ def main(argv=None) -> int:
     import numpy as np
 
     from jaxnav.dwa.types import DWAParams
-    from jaxnav.sim.episode import batch_scenarios, route_nodes
     from jaxnav.sim.soft import SoftOptions, soft_episode, soft_objective
     from jaxnav.sweep.compare import _method_config, load_compare_config
-    from jaxnav.sweep.evaluate import SimEvaluator, plan_key, plans_for
+    from jaxnav.sweep.evaluate import planned_episode_batch
 
     cfg = _method_config(load_compare_config(args.compare_toml), args.method)
     objective = tuple(cfg.objective)
     base = dict(cfg.base_params)
-    prepared = SimEvaluator().prepare(cfg)
+    batch, _, prepared = planned_episode_batch(cfg, float(base["safety_distance"]))
     data = prepared.data
     config = data.configs[0]
-    plans = plans_for(prepared, cfg, plan_key(cfg, float(base["safety_distance"])))
-    idx = [i for i in range(len(data.scenarios)) if plans.found[i]]
-    scns = [data.scenarios[i] for i in idx]
-    kns = [plans.key_nodes[i] for i in idx]
-    m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-    shapes = dict(data.shapes, key_nodes=int(-(-m // 8) * 8))
-    batch = jax.tree.map(jnp.asarray, batch_scenarios(scns, kns, config, shapes=shapes))
     fixed = DWAParams(**{k: jnp.float32(base[k]) for k in DWAParams._fields})
     names = ("alpha", "delta", "gamma")
     opts = SoftOptions(gradient_decay=args.gradient_decay)

@@ -25,17 +25,15 @@ def main(argv=None) -> int:
     ap.add_argument("--csv", default=None)
     args = ap.parse_args(argv)
 
-    import jax
     import jax.numpy as jnp
     import pandas as pd
     from scipy.stats import spearmanr
 
     from jaxnav.dwa.types import DWAParams
-    from jaxnav.sim.episode import batch_scenarios, route_nodes
     from jaxnav.sim.soft import SoftOptions, soft_batch_jit, soft_objective
     from jaxnav.sweep import load_results
     from jaxnav.sweep.compare import _method_config, load_compare_config
-    from jaxnav.sweep.evaluate import SimEvaluator, plan_key, plans_for
+    from jaxnav.sweep.evaluate import planned_episode_batch
     from jaxnav.sweep.summary import episode_objective
 
     temps = [float(t) for t in args.temperatures.split(",")]
@@ -44,16 +42,9 @@ def main(argv=None) -> int:
     df = load_results(args.grid_store)
     swept = list(cfg.swept)
     points = df.groupby("point_id")[swept + ["safety_distance"]].first()
-    prepared = SimEvaluator().prepare(cfg)
+    batch, idx, prepared = planned_episode_batch(cfg, float(points["safety_distance"].iloc[0]))
     data = prepared.data
     config = data.configs[0]
-    plans = plans_for(prepared, cfg, plan_key(cfg, float(points["safety_distance"].iloc[0])))
-    idx = [i for i in range(len(data.scenarios)) if plans.found[i]]
-    scns = [data.scenarios[i] for i in idx]
-    kns = [plans.key_nodes[i] for i in idx]
-    m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-    shapes = dict(data.shapes, key_nodes=int(-(-m // 8) * 8))
-    batch = jax.tree.map(jnp.asarray, batch_scenarios(scns, kns, config, shapes=shapes))
     base = dict(cfg.base_params)
 
     rows = df[df["scenario_id"].isin(idx)]

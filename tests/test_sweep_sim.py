@@ -282,3 +282,20 @@ def test_bad_generator_option_writes_nothing(tmp_path, options, field):
         run_sweep(cfg, tmp_path / "o", quiet=True)
     assert e.value.field.startswith(field)
     assert not (tmp_path / "o").exists()
+
+
+def test_planned_episode_batch_holds_the_scenarios_with_a_path(tiny):
+    from jaxnav.sweep.config import load_sweep_config
+    from jaxnav.sweep.evaluate import planned_episode_batch
+    root, cfg_path, _ = tiny
+    cfg = load_sweep_config(cfg_path)
+    batch, ids, prepared = planned_episode_batch(cfg, 0.15)
+    assert ids == list(range(N_SCENARIOS))  # the rooms all have a path
+    assert batch.start.shape == (N_SCENARIOS, 3)
+    assert batch.key_nodes.shape[1] % 8 == 0
+    np.testing.assert_allclose(np.asarray(batch.start),
+                               [s.start for s in prepared.data.scenarios], rtol=0, atol=1e-6)
+    # the last real key node of every route is its goal
+    n = np.asarray(batch.n_key_nodes)
+    last = np.asarray(batch.key_nodes)[np.arange(N_SCENARIOS), n - 1]
+    np.testing.assert_allclose(last, np.asarray(batch.goal), atol=1e-6)

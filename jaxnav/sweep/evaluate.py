@@ -294,6 +294,29 @@ class SimData:
     scenario_key: str  # identifies the scenario set (cache file names)
 
 
+def planned_episode_batch(cfg, safety_distance: float):
+    """Every scenario of ``cfg`` that has a global path at ``safety_distance``, padded into one
+    device :class:`jaxnav.sim.episode.EpisodeBatch` (key nodes to a multiple of 8), for analyses
+    that run the soft episode over them (``scripts/soft_*_check.py``).
+
+    Returns ``(batch, scenario_ids, prepared)``; the DWA configuration is
+    ``prepared.data.configs[0]`` and the step limit ``prepared.data.max_steps``."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxnav.sim.episode import batch_scenarios, route_nodes
+    prepared = SimEvaluator().prepare(cfg)
+    data = prepared.data
+    plans = plans_for(prepared, cfg, plan_key(cfg, float(safety_distance)))
+    ids = [i for i in range(len(data.scenarios)) if plans.found[i]]
+    scns = [data.scenarios[i] for i in ids]
+    kns = [plans.key_nodes[i] for i in ids]
+    m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
+    shapes = dict(data.shapes, key_nodes=int(-(-m // 8) * 8))
+    batch = batch_scenarios(scns, kns, data.configs[0], shapes=shapes)
+    return jax.tree.map(jnp.asarray, batch), ids, prepared
+
+
 @functools.lru_cache(maxsize=16)
 def _episode_runner(config, max_steps: int, options):
     """Jitted: E episodes, each with its own parameters (leaves (E,)) and scenario."""
