@@ -320,7 +320,15 @@ def _run_ray(evaluator, prepared, cfg, points, plan, pending, out, progress, add
         kwargs = {"include_dashboard": False, "log_to_driver": False}
         if address:
             kwargs["address"] = address
-        ray.init(**kwargs)
+        if progress.quiet:  # --quiet: nothing from Ray either (its INFO lines, fork warnings)
+            import logging
+            import warnings
+            kwargs["logging_level"] = logging.ERROR
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ray.init(**kwargs)
+        else:
+            ray.init(**kwargs)
         started = True
     try:
         if hasattr(evaluator, "preplan"):
