@@ -366,16 +366,14 @@ def cmd_reproduce(args) -> int:
         for option, value in (("--count", args.count), ("--nav-seed", args.nav_seed)):
             if value is not None:
                 raise UsageError("only with --navigation", field=option)
-    count = 200 if args.count is None else args.count
-    nav_seed = 7 if args.nav_seed is None else args.nav_seed
-    for option, value in (("--seed", args.seed), ("--nav-seed", nav_seed)):
-        if value < 0:
-            raise ConfigError(f"must be >= 0, got {value}", field=option)
+    for option, value, least in (("--seed", args.seed, 0), ("--nav-seed", args.nav_seed, 0),
+                                 ("--count", args.count, 1)):
+        if value is not None and value < least:
+            raise ConfigError(f"must be >= {least}, got {value}", field=option)
     if args.navigation:
         from jaxnav.reproduce.navigation import run_navigation
-        if count < 1:
-            raise ConfigError(f"must be >= 1, got {count}", field="--count")
-        res = run_navigation(out, count=count, seed=nav_seed)
+        given = {"count": args.count, "seed": args.nav_seed}  # None: run_navigation's default
+        res = run_navigation(out, **{k: v for k, v in given.items() if v is not None})
         print(res["markdown"])
         print(f"jaxnav reproduce --navigation: table at {out / 'navigation.md'}",
               file=sys.stderr)

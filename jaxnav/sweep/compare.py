@@ -294,18 +294,15 @@ def _check_stores(cfg: dict, out: Path, rows: list, resume: bool) -> None:
     only what could not be replaced refuses: an unreadable manifest, chunks without one."""
     from jaxnav.sweep import store
     from jaxnav.sweep.runner import check_sweep_dir
-    if out.exists() and not out.is_dir():
-        raise ConfigError("exists and is not a folder", file=out)
+    store.require_folder_or_absent(out)
     for name in rows:
         dest = out / name
-        if dest.exists() and not dest.is_dir():
-            raise ConfigError("exists and is not a folder", file=dest)
+        store.require_folder_or_absent(dest)
         if name not in BASELINES:
             sweep = _method_config(cfg, name)
             check_sweep_dir(sweep, dest, resume or _finished(dest, sweep))
         test = out / "test" / name
-        if test.exists() and not test.is_dir():
-            raise ConfigError("exists and is not a folder", file=test)
+        store.require_folder_or_absent(test)
         if store.read_manifest(test) is None and store.finished_chunks(test):
             raise ConfigError("holds chunk files but no manifest.json: not a test evaluation "
                               "this driver wrote; choose another --out", file=test)

@@ -72,6 +72,9 @@ from jaxnav.sweep import store
 from jaxnav.sweep.config import PARAM_NAMES, Dimension, SweepConfig
 
 LOG = "gradient_log.parquet"
+#: What ``np.load`` of a damaged checkpoint raises (truncated, not a zip, wrong members).
+_UNREADABLE_CHECKPOINT = (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
+                          zipfile.BadZipFile)
 #: Median ``|g| / SE`` over an outer point's steps below which the run says its descent was noise.
 NOISY_SNR = 1.0
 STATE = "gradient_state.npz"
@@ -339,8 +342,7 @@ def _load_state(out: Path, opt_template):
             leaves, treedef = jax.tree.flatten(opt_template)
             new = [np.asarray(f[f"opt_{i}"]).astype(np.asarray(x).dtype).reshape(np.shape(x))
                    for i, x in enumerate(leaves)]
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
-            zipfile.BadZipFile) as e:
+    except _UNREADABLE_CHECKPOINT as e:
         raise ConfigError(f"unreadable gradient checkpoint: {e}", file=p) from None
     if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
         raise ConfigError("not a gradient checkpoint", file=p)
@@ -415,8 +417,6 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
         raise ConfigError("not a gradient config", field="search.method")
     evaluator = evaluator or SimEvaluator()
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("exists and is not a folder", file=out)
     chash = cfg.config_hash()
     manifest_path = out / store.MANIFEST
     old = check_gradient_dir(cfg, out, resume)
@@ -525,8 +525,7 @@ def _final_counts(out: Path) -> dict:
     try:
         with np.load(p, allow_pickle=False) as f:
             meta = json.loads(bytes(f["meta"]).decode())
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
-            zipfile.BadZipFile) as e:
+    except _UNREADABLE_CHECKPOINT as e:
         raise ConfigError(f"unreadable gradient checkpoint ({type(e).__name__}: {e})",
                           file=p) from None
     if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
@@ -708,7 +707,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
                         f"temperature {tau:.3g}")
             s += 1
         snr = [r["grad_snr"] for r in log_rows
-               if r["outer_id"] == o and np.isfinite(r.get("grad_snr", nan))]
+               if r["outer_id"] == o and np.isfinite(r["grad_snr"])]
         if snr and float(np.median(snr)) < NOISY_SNR:
             _log(quiet, f"outer point {o}: the gradient was mostly noise (median |g|/SE "
                         f"{float(np.median(snr)):.2g} over {len(snr)} steps), so the descent "

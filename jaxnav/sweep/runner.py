@@ -153,8 +153,6 @@ def check_sweep_dir(cfg: SweepConfig, out_dir, resume: bool) -> dict | None:
     manifest that is not one or whose chunk plan does not fit the config). Grid/random and
     gradient alike (:func:`jaxnav.sweep.gradient.check_gradient_dir`)."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("exists and is not a folder", file=out)
     if cfg.method == "gradient":
         from jaxnav.sweep.gradient import check_gradient_dir
         return check_gradient_dir(cfg, out, resume)
@@ -207,8 +205,6 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
         from jaxnav.sweep.evaluate import default_evaluator
         evaluator = default_evaluator()
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("exists and is not a folder", file=out)
 
     points = parameter_points(cfg)
     n_points = len(points["alpha"])

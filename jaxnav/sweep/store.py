@@ -150,11 +150,11 @@ class _ChunkDamaged(Exception):
     pass
 
 
-def _read_table(p: Path):
+def _read_table(p: Path, columns=None):
     import pyarrow as pa
     import pyarrow.parquet as pq
     try:
-        return pq.read_table(p)
+        return pq.read_table(p, columns=columns)
     except (OSError, pa.ArrowException) as e:  # ArrowInvalid: bad magic bytes, truncated ...
         # "Could not open Parquet input source '<path>': Parquet magic bytes not found in
         # footer. Either the file is corrupted or ..." -> "Parquet magic bytes not found in footer"
@@ -177,14 +177,13 @@ def damaged_chunks(out_dir, plan, ks) -> dict[int, str]:
     bad = {}
     for k in sorted(ks):
         try:
-            t = _read_table(chunk_path(out_dir, k))
+            # the two id columns only: the footer and those column chunks must read
+            t = _read_table(chunk_path(out_dir, k), columns=["point_id", "scenario_id"])
         except _ChunkDamaged as e:
             bad[k] = str(e)
             continue
         pid, sid = plan.chunk(k)
-        if not {"point_id", "scenario_id"} <= set(t.column_names):
-            bad[k] = "no point_id / scenario_id column"
-        elif t.num_rows != len(pid):
+        if t.num_rows != len(pid):
             bad[k] = f"{t.num_rows} rows, the chunk plan has {len(pid)}"
         elif not (np.array_equal(t.column("point_id").to_numpy(), pid)
                   and np.array_equal(t.column("scenario_id").to_numpy(), sid)):
@@ -246,6 +245,14 @@ def plan_from_manifest(old: dict, path) -> ChunkPlan:
     return ChunkPlan(**vals)
 
 
+def require_folder_or_absent(path) -> None:
+    """A ``ConfigError`` naming ``path`` when something other than a folder is there."""
+    from jaxnav.errors import ConfigError
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError("exists and is not a folder", file=p)
+
+
 def check_resume(out_dir, config_hash: str, resume: bool) -> dict | None:
     """Decide, before anything is written, whether a sweep may run in ``out_dir``: the old
     manifest (resuming the same config), None (a fresh folder), or a ``ConfigError`` naming the
@@ -253,6 +260,7 @@ def check_resume(out_dir, config_hash: str, resume: bool) -> dict | None:
     manifest). A refusal leaves the folder exactly as it was."""
     from jaxnav.errors import ConfigError
     out = Path(out_dir)
+    require_folder_or_absent(out)
     manifest_path = out / MANIFEST
     old = read_manifest(out)
     if old is not None:
