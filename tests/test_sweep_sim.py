@@ -80,6 +80,37 @@ def test_rows_equal_simulate(tiny):
             assert row["alpha"] == alpha
 
 
+def test_recycled_lanes_equal_simulate_in_the_given_order(tmp_path):
+    """Fewer lanes than episodes, unequal time limits: the runner admits longest first and
+    recycles lanes between blocks; every row is still simulate's, in the scenarios' order."""
+    import dataclasses
+
+    from jaxnav.sim import simulate
+    from jaxnav.sim.examples import room_scenarios
+    from jaxnav.sim.scenario import save_scenario
+    from jaxnav.sweep.evaluate import SimEvaluator
+    limits = [6.0, 11.0, 7.5, 9.0, 5.0, 10.0, 8.0]
+    scenarios = [dataclasses.replace(s, time_limit=t)
+                 for s, t in zip(room_scenarios(len(limits), 5)[0], limits)]
+    (tmp_path / "scn").mkdir()
+    for i, s in enumerate(scenarios):
+        save_scenario(s, tmp_path / "scn" / f"room{i}.json")
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(TOML.replace("alpha = [0.05, 0.2]", "alpha = [0.05]")
+                   .replace("chunk_episodes = 4", f"chunk_episodes = {len(limits)}"))
+    run_sweep(cfg, tmp_path / "out", quiet=True, plots=False,
+              evaluator=SimEvaluator(lanes=2, block_steps=7))
+    df = load_results(tmp_path / "out").sort_values("scenario_id")
+    ref = simulate(scenarios, "improved", params={"alpha": 0.05}, keep_trajectory=False)
+    assert len({r["steps"] for r in ref}) > 2  # the episodes end at different blocks
+    assert [int(x) for x in df["steps"]] == [r["steps"] for r in ref]
+    assert list(df["reason"]) == [r["reason"] for r in ref]
+    np.testing.assert_allclose(df["path_length"], [r["path_length"] for r in ref],
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(df["min_clearance"], [r["min_clearance"] for r in ref],
+                               rtol=1e-5, atol=1e-5)
+
+
 def test_planner_dwa_table_reaches_the_episodes(tiny, tmp_path):
     """``[planner.dwa]`` (static DWA options) gives the rows simulate gives with that config."""
     from jaxnav.dwa import DWAConfig

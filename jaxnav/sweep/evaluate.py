@@ -706,7 +706,8 @@ class SimEvaluator:
         order = np.argsort([-float(s.time_limit) for s in scns], kind="stable")
         scns = [scns[i] for i in order]
         kns = [kns[i] for i in order]
-        p_all = {k: np.asarray(v)[order] for k, v in p_all.items()}
+        # float32 on the host once: an admission then gathers its rows' parameters in NumPy
+        p_all = {k: np.asarray(v)[order].astype(np.float32) for k, v in p_all.items()}
         # lanes per device depend on the call's size only (one compilation per chunk size);
         # each device runs the program one device runs for that many lanes
         per_dev = int(min(self.lanes, -(-n // n_dev)))
@@ -724,7 +725,7 @@ class SimEvaluator:
         del row0
         lane_ep = np.full(lanes, -1, np.int64)
         rows = _Rows(scns, kns, config, shapes, slots * n_dev, ahead=2 * slots * n_dev)
-        results = [None] * g
+        ended_ids, ended_outs = [], []  # per finished block: its episodes and their outputs
         nxt = 0  # next episode to admit
         first = True
         try:
@@ -751,7 +752,7 @@ class SimEvaluator:
                     src[valid] = np.arange(len(chosen))
                     src = src.reshape(-1)
                     new_rows = jax.tree.map(lambda x, src=src: np.asarray(x)[src], got)
-                    new_p = _params_tree(p_all, nxt + src)
+                    new_p = _host_params_tree(p_all, nxt + src)
                     lane_p, lane_batch = admit(lane_p, lane_batch,
                                                lane_to.reshape(-1).astype(np.int32),
                                                valid.reshape(-1), new_p, new_rows)
@@ -770,17 +771,21 @@ class SimEvaluator:
                 ended = done & (lane_ep >= 0)
                 if ended.any():
                     t_fin = time.perf_counter()
-                    outs = jax.tree.map(np.asarray, finish(lane_p, lane_batch, carry))
+                    lanes_ended = np.flatnonzero(ended)
+                    outs = finish(lane_p, lane_batch, carry)
+                    ended_outs.append(jax.tree.map(lambda x: np.asarray(x)[lanes_ended], outs))
+                    ended_ids.append(lane_ep[lanes_ended].copy())
                     self.timings["finish"] += time.perf_counter() - t_fin
-                    for lane in np.flatnonzero(ended):
-                        results[lane_ep[lane]] = jax.tree.map(lambda x, j=lane: x[j], outs)
                     lane_ep[ended] = -1
         finally:
             rows.close()
             self.timings["rows"] += rows.build_s
-        back = np.empty(g, np.int64)
-        back[order] = np.arange(g)
-        return jax.tree.map(lambda *xs: np.stack(xs), *(results[j] for j in back))
+        # row r of the concatenation is episode ids[r] of the sorted order; back to the given one
+        ids = np.concatenate(ended_ids)
+        at = np.empty(g, np.int64)
+        at[ids] = np.arange(g)
+        take = at[np.argsort(order, kind="stable")]  # sorted position of each given episode
+        return jax.tree.map(lambda *xs: np.concatenate(xs)[take], *ended_outs)
 
 
 def _params_tree(p: dict, idx=None):
@@ -789,6 +794,13 @@ def _params_tree(p: dict, idx=None):
     from jaxnav.dwa.types import DWAParams
     return DWAParams(**{k: jnp.asarray(p[k] if idx is None else p[k][idx], jnp.float32)
                         for k in DWAParams._fields})
+
+
+def _host_params_tree(p: dict, idx):
+    """:func:`_params_tree` as NumPy float32 leaves (``p``'s leaves already float32): no
+    device transfer per field; the jitted admission takes them as they are."""
+    from jaxnav.dwa.types import DWAParams
+    return DWAParams(**{k: p[k][idx] for k in DWAParams._fields})
 
 
 def _empty_metrics(n: int) -> dict:
