@@ -451,12 +451,30 @@ class _Rows:
         self.pool.shutdown(wait=True)
 
 
+class _CompileAhead:
+    """``fn.lower(*args).compile()`` of a jitted ``fn`` in a background thread: XLA compiles
+    (or loads from the persistent cache) while the caller does other work; ``result()`` waits
+    and returns the compiled program, which takes arguments of ``args``' shapes and shardings
+    and donates what ``fn`` donates."""
+
+    def __init__(self, fn, *args):
+        from concurrent.futures import ThreadPoolExecutor
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxnav-compile")
+        self.future = self.pool.submit(lambda: fn.lower(*args).compile())
+
+    def result(self):
+        return self.future.result()
+
+    def close(self):
+        self.pool.shutdown(wait=True)
+
+
 def _shard(tree):
     """Place a pytree whose leaves all lead with the episode axis over the local devices."""
     import jax
     devs = jax.local_devices()
     if len(devs) == 1:
-        return tree
+        return jax.device_put(tree)
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
     mesh = Mesh(np.array(devs), ("lanes",))
     return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("lanes")))
@@ -696,7 +714,6 @@ class SimEvaluator:
         admitted episodes' rows go there (``admit`` slots at a time, built ahead in a thread by
         :class:`_Rows`) and the done flags come back."""
         import jax
-        import jax.numpy as jnp
 
         from jaxnav.sim.episode import batch_scenarios
         g = len(scns)
@@ -718,13 +735,16 @@ class SimEvaluator:
         advance, finish, admit = _lane_fns(config, max_steps, opts, n_dev)
         # lane state: shapes from one row, values from admissions (all lanes start done)
         row0 = batch_scenarios(scns[:1], kns[:1], config, shapes=shapes)
-        lane_batch = _shard(jax.tree.map(
-            lambda x: jnp.broadcast_to(jnp.asarray(x), (lanes,) + x.shape[1:]), row0))
+        lane_batch = _shard(jax.tree.map(  # NumPy broadcast: no XLA program per leaf
+            lambda x: np.ascontiguousarray(np.broadcast_to(x, (lanes,) + x.shape[1:])), row0))
         lane_p = _shard(_params_tree({k: np.repeat(v[:1], lanes) for k, v in p_all.items()}))
         carry = _shard(_empty_carry(config, lane_p, lane_batch))
         del row0
         lane_ep = np.full(lanes, -1, np.int64)
         rows = _Rows(scns, kns, config, shapes, slots * n_dev, ahead=2 * slots * n_dev)
+        # the block program compiles (or loads from the persistent cache) in a thread while
+        # the first admissions fill the lanes: their rows and `admit` do not need it
+        compiling = _CompileAhead(advance, lane_p, lane_batch, carry, np.zeros(lanes, bool))
         ended_ids, ended_outs = [], []  # per finished block: its episodes and their outputs
         nxt = 0  # next episode to admit
         first = True
@@ -763,6 +783,8 @@ class SimEvaluator:
                 if (lane_ep < 0).all():
                     break
                 t_block = time.perf_counter()
+                if first:
+                    advance = compiling.result()  # the same program, called as jit calls it
                 carry = advance(lane_p, lane_batch, carry, fresh)
                 done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
                 self.timings["first_block" if first else "blocks"] += (time.perf_counter()
@@ -778,6 +800,7 @@ class SimEvaluator:
                     self.timings["finish"] += time.perf_counter() - t_fin
                     lane_ep[ended] = -1
         finally:
+            compiling.close()
             rows.close()
             self.timings["rows"] += rows.build_s
         # row r of the concatenation is episode ids[r] of the sorted order; back to the given one
