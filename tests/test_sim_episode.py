@@ -65,6 +65,25 @@ def valid_rows(out, e):
     return tr[ok].astype(np.float64)
 
 
+def test_a_world_cache_kept_across_calls_gives_the_same_rows(room):
+    """batch_scenarios(world_cache=...) reuses each map's world, also across calls, and keys it
+    by the batch shapes too: a call with larger shapes builds its own."""
+    scns, routes, _ = room
+    few, few_routes = scns[:6], routes[:6]
+    shapes = batch_shapes(few, few_routes)
+    ref = np_tree(batch_scenarios(few, few_routes, CFG, shapes=shapes))
+    cache: dict = {}
+    for _ in range(2):
+        got = np_tree(batch_scenarios(few, few_routes, CFG, shapes=shapes, world_cache=cache))
+        for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
+            assert np.array_equal(x, y)
+    assert len(cache) == len({id(s.grid) for s in few})
+    wider = dict(shapes, world=(shapes["world"][0] + 8, shapes["world"][1] + 8))
+    big = batch_scenarios(few, few_routes, CFG, shapes=wider, world_cache=cache)
+    assert big.world.distance_field.shape[1:] == wider["world"]
+    assert len(cache) == 2 * len({id(s.grid) for s in few})
+
+
 # ----------------------------------------------------------------------------- determinism
 def test_same_scenario_alone_rerun_and_in_batch(room, room_out):
     scns, routes, _ = room

@@ -111,6 +111,14 @@ def test_recycled_lanes_equal_simulate_in_the_given_order(tmp_path):
                                rtol=1e-5, atol=1e-5)
 
 
+def test_recent_worlds_keeps_the_last_added():
+    from jaxnav.sweep.evaluate import _RecentWorlds
+    d = _RecentWorlds(2)
+    for k in "abc":
+        d[k] = k.upper()
+    assert list(d) == ["b", "c"] and d["c"] == "C"
+
+
 def test_planner_dwa_table_reaches_the_episodes(tiny, tmp_path):
     """``[planner.dwa]`` (static DWA options) gives the rows simulate gives with that config."""
     from jaxnav.dwa import DWAConfig

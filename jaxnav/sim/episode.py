@@ -59,7 +59,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -276,7 +276,8 @@ def batch_shapes(scenarios: Sequence[Scenario], key_nodes_list, *, subdivide=Non
 
 
 def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWAConfig, *,
-                    shapes: dict | None = None, subdivide: int | None = None) -> EpisodeBatch:
+                    shapes: dict | None = None, subdivide: int | None = None,
+                    world_cache: MutableMapping | None = None) -> EpisodeBatch:
     """Pad scenarios to common shapes and stack them into an :class:`EpisodeBatch` (NumPy leaves).
 
     Args:
@@ -288,6 +289,11 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         shapes: from :func:`batch_shapes` (default: this batch's own), so that chunks of one
             run share shapes and compile once.
         subdivide: DWA distance-field subdivision per cell; None = :func:`auto_subdivide`.
+        world_cache: a mapping that keeps each map's DWA world (the distance field at its
+            subdivision and the row-blocked neighbours) across calls, for callers that batch
+            the same scenarios again (a sweep's parameter points); keyed by the grid object's
+            identity, so the caller keeps those grids alive while the mapping lives. Default:
+            one per call.
     Maps are padded below and to the right with blocked cells, like the outside of the map.
     """
     from jaxnav.dwa.world import static_world_arrays
@@ -299,13 +305,13 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
     shapes = shapes or batch_shapes(scenarios, key_nodes_list, subdivide=subdivide)
     (h, w), world_shape, m = shapes["map"], shapes["world"], shapes["key_nodes"]
     dt = config.dt
-    cache: dict = {}  # by grid identity: sweeps run many scenarios on one map
+    cache = {} if world_cache is None else world_cache  # by grid: many scenarios on one map
     cols = {name: [] for name in EpisodeBatch._fields}
     for s, kn in zip(scenarios, key_nodes_list):
         if robot_config(config, s.robot) != config:
             raise ConfigError(f"scenario {s.label!r} overrides the robot ({s.robot}); pass "
                               "robot_config(config, scenario.robot)", field="robot")
-        key = id(s.grid)
+        key = (id(s.grid), (h, w), tuple(world_shape), subdivide)
         if key not in cache:
             g = s.grid
             if g.height > h or g.width > w:

@@ -397,6 +397,23 @@ def _empty_carry(config, lane_params, lane_batch):
     return carry._replace(done=np.ones(carry.done.shape, bool))
 
 
+#: Maps whose DWA world (about 2 MB for a 24 x 24 m map) the lane runner's row builder keeps.
+WORLD_CACHE_MAPS = 32
+
+
+class _RecentWorlds(dict):
+    """A dict that keeps its ``size`` most recently added entries (first in, first out)."""
+
+    def __init__(self, size: int):
+        super().__init__()
+        self.size = int(size)
+
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        while len(self) > self.size:
+            del self[next(iter(self))]
+
+
 class _Rows:
     """Episode rows (:func:`jaxnav.sim.episode.batch_scenarios`, one per episode) built ahead in a
     background thread, ``block`` episodes at a time, at most ``ahead`` episodes ahead of use:
@@ -415,6 +432,10 @@ class _Rows:
         self.submitted = 0  # blocks submitted
         self.cur, self.cur_b = None, -1
         self.build_s = 0.0  # s spent building rows (in the thread)
+        # the last maps' DWA worlds: a sweep's points run each scenario again, and the lanes
+        # admit a scenario's episodes one after the other (sorted by time limit); `scns` keeps
+        # the grids alive, which the cache's identity keys need
+        self.worlds = _RecentWorlds(WORLD_CACHE_MAPS)
 
     def _build(self, b):
         from jaxnav.sim.episode import batch_scenarios
@@ -422,7 +443,8 @@ class _Rows:
         lo, hi = b * self.block, min((b + 1) * self.block, self.g)
         t0 = time.perf_counter()
         try:
-            return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes)
+            return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes,
+                                   world_cache=self.worlds)
         finally:
             self.build_s += time.perf_counter() - t0
 
