@@ -292,8 +292,8 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         world_cache: a mapping that keeps each map's DWA world (the distance field at its
             subdivision and the row-blocked neighbours) across calls, for callers that batch
             the same scenarios again (a sweep's parameter points); keyed by the grid object's
-            identity, so the caller keeps those grids alive while the mapping lives. Default:
-            one per call.
+            identity (an entry holds its grid, so a reused id is rebuilt, not mistaken; a grid
+            edited in place is not noticed). Default: one per call.
     Maps are padded below and to the right with blocked cells, like the outside of the map.
     """
     from jaxnav.dwa.world import static_world_arrays
@@ -311,18 +311,19 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         if robot_config(config, s.robot) != config:
             raise ConfigError(f"scenario {s.label!r} overrides the robot ({s.robot}); pass "
                               "robot_config(config, scenario.robot)", field="robot")
-        key = (id(s.grid), (h, w), tuple(world_shape), subdivide)
-        if key not in cache:
-            g = s.grid
+        g = s.grid
+        sub = subdivide or auto_subdivide(g.resolution, shape=g.shape)
+        key = (id(g), (h, w), tuple(world_shape), sub)
+        hit = cache.get(key)
+        if hit is None or hit[0] is not g:  # (an id may be reused once its grid is gone)
             if g.height > h or g.width > w:
                 raise ConfigError(f"map {g.shape} exceeds the batch shape {(h, w)}", field="shapes")
-            sub = subdivide or auto_subdivide(g.resolution, shape=g.shape)
             world = static_world_arrays(g, world_shape, subdivide=sub)
             occ = np.ones((h, w), bool)
             occ[:g.height, :g.width] = g.occupancy
             left, right = row_blocked_neighbours(occ)
-            cache[key] = (world, left, right)
-        world, left, right = cache[key]
+            cache[key] = hit = (g, world, left, right)
+        _, world, left, right = hit
         route = route_nodes(kn, s.grid, s.start, s.goal)
         if len(route) > m:
             raise ConfigError(f"{len(route)} route nodes exceed the batch's {m}", field="shapes")

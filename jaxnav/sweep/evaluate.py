@@ -474,15 +474,17 @@ class _Rows:
 
 
 class _CompileAhead:
-    """``fn.lower(*args).compile()`` of a jitted ``fn`` in a background thread: XLA compiles
-    (or loads from the persistent cache) while the caller does other work; ``result()`` waits
-    and returns the compiled program, which takes arguments of ``args``' shapes and shardings
-    and donates what ``fn`` donates."""
+    """``fn.lower(*args).compile()`` of a jitted ``fn``: lowered here, in the caller's thread
+    (so that the caller's JAX settings and contexts apply, and no argument is read from another
+    thread), then compiled, or loaded from the persistent cache, in a background thread while
+    the caller does other work. ``result()`` waits and returns the compiled program, which
+    takes arguments of ``args``' shapes and shardings and donates what ``fn`` donates."""
 
     def __init__(self, fn, *args):
         from concurrent.futures import ThreadPoolExecutor
+        lowered = fn.lower(*args)
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxnav-compile")
-        self.future = self.pool.submit(lambda: fn.lower(*args).compile())
+        self.future = self.pool.submit(lowered.compile)
 
     def result(self):
         return self.future.result()
@@ -822,9 +824,11 @@ class SimEvaluator:
                     self.timings["finish"] += time.perf_counter() - t_fin
                     lane_ep[ended] = -1
         finally:
-            compiling.close()
-            rows.close()
-            self.timings["rows"] += rows.build_s
+            try:
+                compiling.close()
+            finally:
+                rows.close()
+                self.timings["rows"] += rows.build_s
         # row r of the concatenation is episode ids[r] of the sorted order; back to the given one
         ids = np.concatenate(ended_ids)
         at = np.empty(g, np.int64)
