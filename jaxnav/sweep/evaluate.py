@@ -312,7 +312,7 @@ def planned_episode_batch(cfg, safety_distance: float):
     scns = [data.scenarios[i] for i in ids]
     kns = [plans.key_nodes[i] for i in ids]
     m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-    shapes = dict(data.shapes, key_nodes=int(-(-m // 8) * 8))
+    shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
     batch = batch_scenarios(scns, kns, data.configs[0], shapes=shapes)
     return jax.tree.map(jnp.asarray, batch), ids, prepared
 
@@ -796,7 +796,7 @@ class SimEvaluator:
                     src[valid] = np.arange(len(chosen))
                     src = src.reshape(-1)
                     new_rows = jax.tree.map(lambda x, src=src: np.asarray(x)[src], got)
-                    new_p = _host_params_tree(p_all, nxt + src)
+                    new_p = _params_tree(p_all, nxt + src)
                     lane_p, lane_batch = admit(lane_p, lane_batch,
                                                lane_to.reshape(-1).astype(np.int32),
                                                valid.reshape(-1), new_p, new_rows)
@@ -838,18 +838,12 @@ class SimEvaluator:
 
 
 def _params_tree(p: dict, idx=None):
-    import jax.numpy as jnp
-
+    """DWAParams of rows ``idx`` of ``p`` (all rows: None) as NumPy float32 leaves: the caller
+    places them (:func:`_shard`) or a jitted function takes them as they are, with no device
+    transfer per field."""
     from jaxnav.dwa.types import DWAParams
-    return DWAParams(**{k: jnp.asarray(p[k] if idx is None else p[k][idx], jnp.float32)
+    return DWAParams(**{k: np.asarray(p[k] if idx is None else p[k][idx], np.float32)
                         for k in DWAParams._fields})
-
-
-def _host_params_tree(p: dict, idx):
-    """:func:`_params_tree` as NumPy float32 leaves (``p``'s leaves already float32): no
-    device transfer per field; the jitted admission takes them as they are."""
-    from jaxnav.dwa.types import DWAParams
-    return DWAParams(**{k: p[k][idx] for k in DWAParams._fields})
 
 
 def _empty_metrics(n: int) -> dict:

@@ -329,23 +329,21 @@ def _save_state(out: Path, state: dict, opt_state) -> None:
 
 
 def _load_state(out: Path, opt_template):
-    import json
-
     import jax
     p = out / STATE
     if not p.is_file():
         return None, None
     try:
         with np.load(p, allow_pickle=False) as f:
-            meta = json.loads(bytes(f["meta"]).decode())
+            meta = _checkpoint_meta(f, p)
             z = np.asarray(f["z"], np.float32)
             leaves, treedef = jax.tree.flatten(opt_template)
             new = [np.asarray(f[f"opt_{i}"]).astype(np.asarray(x).dtype).reshape(np.shape(x))
                    for i, x in enumerate(leaves)]
+    except ConfigError:  # not one of ours (a ValueError too: not "unreadable")
+        raise
     except _UNREADABLE_CHECKPOINT as e:
         raise ConfigError(f"unreadable gradient checkpoint: {e}", file=p) from None
-    if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
-        raise ConfigError("not a gradient checkpoint", file=p)
     meta["z"] = z
     return meta, jax.tree.unflatten(treedef, new)
 
@@ -518,19 +516,27 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
                        wall_s=time.perf_counter() - t0, plots=written)
 
 
-def _final_counts(out: Path) -> dict:
-    """The checkpoint's counters; a missing or damaged checkpoint is a ``ConfigError``."""
+def _checkpoint_meta(f, p: Path) -> dict:
+    """The ``meta`` record of an open checkpoint ``f`` (from ``p``); not one of ours: a
+    ``ConfigError``."""
     import json
-    p = out / STATE
-    try:
-        with np.load(p, allow_pickle=False) as f:
-            meta = json.loads(bytes(f["meta"]).decode())
-    except _UNREADABLE_CHECKPOINT as e:
-        raise ConfigError(f"unreadable gradient checkpoint ({type(e).__name__}: {e})",
-                          file=p) from None
+    meta = json.loads(bytes(f["meta"]).decode())
     if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
         raise ConfigError("not a gradient checkpoint", file=p)
     return meta
+
+
+def _final_counts(out: Path) -> dict:
+    """The checkpoint's counters; a missing or damaged checkpoint is a ``ConfigError``."""
+    p = out / STATE
+    try:
+        with np.load(p, allow_pickle=False) as f:
+            return _checkpoint_meta(f, p)
+    except ConfigError:  # not one of ours (a ValueError too: not "unreadable")
+        raise
+    except _UNREADABLE_CHECKPOINT as e:
+        raise ConfigError(f"unreadable gradient checkpoint ({type(e).__name__}: {e})",
+                          file=p) from None
 
 
 def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, holdout, quiet,
