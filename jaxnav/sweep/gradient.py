@@ -553,7 +553,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
     import optax
 
     from jaxnav.sim.episode import batch_scenarios, route_nodes
-    from jaxnav.sweep.evaluate import plan_key, plans_for
+    from jaxnav.sweep.evaluate import _pad_key_nodes, plan_key, plans_for
     from jaxnav.sweep.summary import episode_objective
 
     spec = cfg.gradient
@@ -622,7 +622,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
         scns = [data.scenarios[i] for i in train]
         kns = [ps.key_nodes[i] for i in train]
         m = max(len(route_nodes(k, sc.grid, sc.start, sc.goal)) for k, sc in zip(kns, scns))
-        shapes = dict(data.shapes, key_nodes=int(-(-m // 8) * 8))
+        shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
         host = batch_scenarios(scns, kns, config, shapes=shapes)
         row_of = {int(i): j for j, i in enumerate(train)}
         if trainer is None:
