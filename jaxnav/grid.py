@@ -165,22 +165,41 @@ class Grid:
         d.setflags(write=False)
         return d
 
-    def subdivided_distance_field(self, subdivide: int) -> np.ndarray:
+    def subdivided_distance_field(self, subdivide: int, dtype=np.float64) -> np.ndarray:
         """:attr:`distance_field` of this map with each cell split into ``subdivide x subdivide``
-        cells of side ``res / subdivide`` (the same blocked set), ``(H*s, W*s)`` float64 metres.
+        cells of side ``res / subdivide`` (the same blocked set), ``(H*s, W*s)`` metres.
 
         Equal, bit for bit, to ``Grid(np.repeat(np.repeat(occ, s, 0), s, 1), res / s)
-        .distance_field``, but computed on the coarse cells: the row pass runs once per coarse
-        row, and the column pass takes its minimum over coarse rows (two lower envelopes of
-        ``H + 2`` parabolas, one per side) instead of over fine ones. About half the time at
-        ``s = 5`` (the DWA's worlds of 0.25 m maps); not cached.
+        .distance_field`` (cast to ``dtype``: float64, or float32 as the DWA's worlds hold it,
+        written directly instead of through a float64 array and a cast), but computed on the
+        coarse cells: the row pass runs once per coarse row, and the column pass takes its
+        minimum over coarse rows (two lower envelopes of ``H + 2`` parabolas, one per side)
+        instead of over fine ones. About half the time at ``s = 5`` (the DWA's worlds of
+        0.25 m maps); not cached.
         """
         s = int(subdivide)
         if s != subdivide or s < 1:
             raise ConfigError(f"must be a positive integer, got {subdivide!r}", field="subdivide")
+        dtype = np.dtype(dtype)
+        if dtype not in (np.float64, np.float32):
+            raise ConfigError(f"must be float64 or float32, got {dtype}", field="dtype")
         if s == 1:
-            return np.array(self.distance_field)
-        return _subdivided_square_distance_field(self.occupancy, s) * (self.resolution / s)
+            return np.array(self.distance_field, dtype=dtype)
+        out = np.empty((self.height * s, self.width * s), dtype=dtype)
+        _subdivided_square_distance_field(self.occupancy, s, self.resolution / s, out)
+        return out
+
+    def integral_image_as(self, dtype) -> np.ndarray:
+        """:attr:`integral_image` in ``dtype`` (a new array; the same values as a cast), summed
+        in that type where it holds every count exactly (float32: fewer than 2^24 cells), which
+        saves the int64 table and the cast (the DWA's float32 worlds)."""
+        dtype = np.dtype(dtype)
+        h, w = self.shape
+        if dtype == np.float32 and h * w < 2 ** 24:
+            out = np.zeros((h + 1, w + 1), dtype=dtype)
+            _integral_image_into(self.occupancy, out)
+            return out
+        return self.integral_image.astype(dtype)
 
     @functools.cached_property
     def integral_image(self) -> np.ndarray:
@@ -226,12 +245,20 @@ def _integral_image(occ):
     """Summed-area table of ``occ`` (H, W) bool: (H+1, W+1) int64, one pass."""
     h, w = occ.shape
     s = np.zeros((h + 1, w + 1), dtype=np.int64)
+    _integral_image_into(occ, s)
+    return s
+
+
+@numba.njit(cache=True, nogil=True)
+def _integral_image_into(occ, s):
+    """Fill ``s`` (H+1, W+1), zeros in row 0 and column 0, with the summed-area table of ``occ``
+    in ``s``'s dtype (exact while every count is)."""
+    h, w = occ.shape
     for y in range(h):
         run = 0
         for x in range(w):
             run += occ[y, x]
             s[y + 1, x + 1] = s[y, x + 1] + run
-    return s
 
 
 @numba.njit(cache=True, nogil=True)  # nogil: sweep rows are built in a thread
@@ -313,9 +340,11 @@ def _parabola_envelope(pos, f, v, z):
 
 
 @numba.njit(cache=True, nogil=True)
-def _subdivided_square_distance_field(blocked, s):
-    """Distance in fine cells from each fine cell centre to the nearest blocked square, for the
-    coarse map ``blocked`` (H, W) split into ``s x s`` fine cells, outside blocked: (H*s, W*s).
+def _subdivided_square_distance_field(blocked, s, scale, out):
+    """Distance from each fine cell centre to the nearest blocked square, for the coarse map
+    ``blocked`` (H, W) split into ``s x s`` fine cells, outside blocked, written to ``out``
+    (H*s, W*s) as ``sqrt(d2) * scale`` (``scale`` = the fine cell side: metres) in ``out``'s
+    dtype: the float64 product, then its cast, as NumPy would compute them.
 
     Fine units throughout (fine centres at integers), so every squared distance is a sum of
     two squared half-integers, exact in float64, and the minimum equals that of
@@ -359,7 +388,6 @@ def _subdivided_square_distance_field(blocked, s):
     za = np.empty(n + 1, dtype=np.float64)
     vb = np.empty(n, dtype=np.int64)
     zb = np.empty(n + 1, dtype=np.float64)
-    out = np.empty((hf, wf), dtype=np.float64)
     for xf in range(wf):
         for i in range(n):
             f[i] = gx[i, xf] * gx[i, xf]
@@ -377,5 +405,4 @@ def _subdivided_square_distance_field(blocked, s):
             best = (t - pa[p]) * (t - pa[p]) + f[p]
             p = vb[kb]
             best = min(best, (t - pb[p]) * (t - pb[p]) + f[p], f[yf // s + 1])
-            out[yf, xf] = math.sqrt(best)
-    return out
+            out[yf, xf] = math.sqrt(best) * scale

@@ -77,6 +77,23 @@ def test_subdivided_distance_field_on_larger_maps_equals_the_fine_grid():
         assert np.array_equal(Grid(occ, 1.0).subdivided_distance_field(s), fine.distance_field)
 
 
+def test_float32_fields_are_the_float64_fields_cast():
+    # the DWA's worlds take the float32 variants, written directly: the same floats as a cast
+    rng = np.random.default_rng(11)
+    for h, w, s in ((23, 31, 5), (8, 5, 3), (12, 12, 1)):
+        g = Grid(rng.random((h, w)) < 0.3, 0.25)
+        f32 = g.subdivided_distance_field(s, np.float32)
+        assert f32.dtype == np.float32
+        assert np.array_equal(f32, g.subdivided_distance_field(s).astype(np.float32))
+        ii = g.integral_image_as(np.float32)
+        assert ii.dtype == np.float32 and np.array_equal(ii, g.integral_image.astype(np.float32))
+        # brute force: S[y, x] counts the blocked cells in rows < y, columns < x
+        y, x = rng.integers(0, h + 1), rng.integers(0, w + 1)
+        assert ii[y, x] == g.occupancy[:y, :x].sum()
+    with pytest.raises(ConfigError, match="dtype"):
+        g.subdivided_distance_field(3, np.int32)
+
+
 def test_obstacle_rate_matches_brute_force():
     rng = np.random.default_rng(0)
     occ = rng.random((20, 30)) < 0.3

@@ -80,12 +80,12 @@ def static_world_arrays(grid: Grid, pad_to: tuple[int, int] | None = None, *,
         # The padding is whole coarse cells: the same field from the coarse cells, bit for bit.
         coarse = np.ones((g.height // s, g.width // s), dtype=bool)
         coarse[:grid.height, :grid.width] = grid.occupancy
-        field = Grid(coarse, grid.resolution).subdivided_distance_field(s)
+        field = Grid(coarse, grid.resolution).subdivided_distance_field(s, np.float32)
     else:
-        field = g.distance_field
-    return StaticWorld(distance_field=field.astype(np.float32),
+        field = g.distance_field.astype(np.float32)
+    return StaticWorld(distance_field=field,
                        occupancy=np.asarray(g.occupancy),
-                       integral_image=g.integral_image.astype(np.float32),
+                       integral_image=g.integral_image_as(np.float32),
                        resolution=np.float32(g.resolution))
 
 

@@ -339,7 +339,8 @@ def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
       ``options.block_steps`` control steps;
     - ``finish(params, batch, carry)``: the episode outputs;
     - ``admit(params, batch, lane, valid, new_params, new_rows)``: rows ``new_rows`` (leaves
-      ``(S, ...)``) into lanes ``lane`` (int32 ``(S,)``) where ``valid`` (bool ``(S,)``).
+      ``(S, ...)``) into lanes ``lane`` (int32 ``(S,)``) where ``valid`` (bool ``(S,)``); the
+      other slots change nothing.
 
     With ``n_dev`` > 1 local devices each function is a ``shard_map`` over them: every device
     steps its own L / n_dev lanes with the program a single device runs for that many, and
@@ -369,9 +370,12 @@ def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
             params, batch, carry)
 
     def admit(params, batch, lane, valid, new_params, new_rows):
+        # slots not `valid` point past the lanes and are dropped: no read of the lanes they
+        # would have kept (a gather + select + scatter moved half as much again)
+        at = jnp.where(valid, lane, jax.tree.leaves(params)[0].shape[0])
+
         def put(a, b):
-            keep = valid.reshape(valid.shape + (1,) * (b.ndim - 1))
-            return a.at[lane].set(jnp.where(keep, b.astype(a.dtype), a[lane]))
+            return a.at[at].set(b.astype(a.dtype), mode="drop")
         return jax.tree.map(put, params, new_params), jax.tree.map(put, batch, new_rows)
 
     if n_dev > 1:
