@@ -1,0 +1,177 @@
+"""The space-time reachability bounds (jaxnav.reproduce.solvability) against references: a
+brute-force move kernel, scipy's binary dilation, closed-form arrival times, and the simulator."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from jaxnav.errors import ConfigError
+from jaxnav.grid import Grid
+from jaxnav.reproduce.solvability import (
+    COLLISION,
+    GOAL,
+    TIMEOUT,
+    _propagate,
+    half_widths,
+    main,
+    solvability,
+    solvability_table,
+    summarise,
+)
+from jaxnav.sim.scenario import ObstacleSpec, Scenario
+
+
+def _kernel(reach_cells, optimistic):
+    """Brute force: the displacement set as a (2R+1)^2 boolean structure."""
+    r = int(reach_cells) + 2
+    d = np.arange(-r, r + 1)
+    dx, dy = np.meshgrid(d, d)
+    if optimistic:
+        dx, dy = np.maximum(np.abs(dx) - 1, 0), np.maximum(np.abs(dy) - 1, 0)
+    return dx * dx + dy * dy <= reach_cells ** 2 + 1e-9
+
+
+@pytest.mark.parametrize("reach", [1.0, 2.0, 2.5, 4.0])
+@pytest.mark.parametrize("optimistic", [False, True])
+def test_half_widths_are_the_kernel(reach, optimistic):
+    k = _kernel(reach, optimistic)
+    rows = k.any(axis=1)
+    k = k[rows]
+    w = half_widths(reach, optimistic)
+    assert len(w) == k.shape[0]
+    assert np.array_equal(w, (k.sum(axis=1) - 1) // 2)
+
+
+def _reference(free, reach, n_steps, structure, h, dt, obstacles, goal):
+    """The same propagation by full-grid binary dilation (scipy) and NumPy obstacle masks."""
+    yc, xc = (np.mgrid[0:free.shape[0], 0:free.shape[1]] + 0.5) * h
+    if not reach.any():
+        return COLLISION, 0
+    if (reach & goal).any():
+        return GOAL, 0
+    for k in range(n_steps):
+        t = (k + 1) * dt
+        ok = free.copy()
+        for o, need in obstacles:
+            if t >= o.appear_at:
+                c = o.position_at(t)
+                ok &= (xc - c[0]) ** 2 + (yc - c[1]) ** 2 >= need * need
+        reach = ndimage.binary_dilation(reach, structure=structure) & ok
+        if not reach.any():
+            return COLLISION, k + 1
+        if (reach & goal).any():
+            return GOAL, k + 1
+    return TIMEOUT, n_steps
+
+
+def _arrays(obstacles):
+    p0 = np.array([o.position for o, _ in obstacles], float).reshape(-1, 2)
+    v = np.array([o.velocity for o, _ in obstacles], float).reshape(-1, 2)
+    amp = np.array([o.amplitude for o, _ in obstacles], float)
+    period = np.array([o.period for o, _ in obstacles], float)
+    sp = np.hypot(v[:, 0], v[:, 1])
+    normal = np.stack([-v[:, 1], v[:, 0]], 1) / np.where(sp > 0, sp, 1)[:, None]
+    need2 = np.array([n * n for _, n in obstacles], float)
+    appear = np.array([o.appear_at for o, _ in obstacles], float)
+    return p0, v, amp, period, normal, need2, appear
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_propagation_equals_binary_dilation(seed):
+    rng = np.random.default_rng(seed)
+    h, dt = 0.1, 0.1
+    free = rng.random((40, 50)) > 0.25
+    free = ndimage.binary_opening(free)
+    obstacles = [(ObstacleSpec("sinusoidal", tuple(rng.uniform(0, 5, 2)),
+                               tuple(rng.uniform(-0.6, 0.6, 2)), 0.3, amplitude=0.5, period=3.0,
+                               appear_at=float(rng.uniform(0, 3))), 0.6),
+                 (ObstacleSpec("linear", tuple(rng.uniform(0, 5, 2)),
+                               tuple(rng.uniform(-0.6, 0.6, 2)), 0.3), 0.7)]
+    goal = np.zeros_like(free)
+    goal[rng.integers(0, 40), rng.integers(0, 50)] = True
+    for optimistic, reach_cells in ((False, 1.0), (True, 1.0), (False, 2.0)):
+        reach = np.zeros_like(free)
+        ys, xs = np.nonzero(free)
+        i = rng.integers(len(ys))
+        reach[ys[i], xs[i]] = True
+        structure = _kernel(reach_cells, optimistic)
+        want = _reference(free, reach.copy(), 60, structure, h, dt, obstacles, goal)
+        got = _propagate(free, reach.copy(), 0, 60, half_widths(reach_cells, optimistic), h, dt,
+                         *_arrays(obstacles), goal)
+        assert tuple(int(x) for x in got) == want
+
+
+def _room(w=20, h=8, res=0.25):
+    occ = np.zeros((h, w), bool)
+    return Grid(occ, res)
+
+
+def test_open_room_arrival_times_bracket_the_straight_line():
+    g = _room(40, 12)  # 10 x 3 m
+    scn = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(8.0, 1.6), time_limit=30.0,
+                   goal_tolerance=0.3)
+    s = solvability(scn)
+    assert s.optimistic == s.lattice == "goal"
+    d = math.hypot(7.0, 0.1) - 0.3
+    best = math.ceil(d / 0.1 - 1e-9) * 0.1  # a point at 1 m/s, sampled every 0.1 s
+    assert s.optimistic_goal_time <= best + 1e-9 <= s.lattice_goal_time + 1e-9
+    assert s.lattice_goal_time <= best + 0.5  # nearly straight: lattice moves of 2 cells
+    assert s.optimistic_goal_time >= best / 1.5 - 0.1  # the bound's optimism: <= 1.5x speed
+    short = solvability(scn.with_(time_limit=best / 2))
+    assert short.optimistic == short.lattice == "timeout"
+
+
+def _corridor(obstacle, time_limit=40.0):
+    """A 12 m long, 1 m wide corridor (rows of 0.25 m cells; walls above and below)."""
+    occ = np.ones((6, 48), bool)
+    occ[1:5, :] = False
+    return Scenario(grid=Grid(occ, 0.25), start=(0.6, 0.75, 0.0), goal=(11.4, 0.75),
+                    obstacles=(obstacle,), time_limit=time_limit, goal_tolerance=0.3)
+
+
+def test_head_on_in_a_narrow_corridor_is_unsolvable():
+    # 1 m of room: a 0.6 m robot and a 0.6 m obstacle cannot pass each other
+    head_on = ObstacleSpec("linear", (11.0, 0.75), (-0.5, 0.0), 0.3)
+    s = solvability(_corridor(head_on))
+    assert s.optimistic == s.lattice == "collision"
+
+
+def test_a_crossing_obstacle_can_be_waited_for():
+    # crosses the corridor at x = 6 m around t = 6 s; a robot at full speed meets it there
+    crossing = ObstacleSpec("linear", (6.0, -2.25), (0.0, 0.5), 0.3)
+    s = solvability(_corridor(crossing))
+    free = solvability(_corridor(ObstacleSpec("static", (50.0, 50.0), (0.0, 0.0), 0.3)))
+    assert s.optimistic == s.lattice == "goal"
+    assert s.lattice_goal_time > free.lattice_goal_time  # it had to wait or slow down
+    assert s.optimistic_goal_time <= s.lattice_goal_time
+
+
+def test_planner_successes_are_within_the_optimistic_bound():
+    """Every episode the simulator's improved planner wins is one the upper bound allows, and
+    no earlier than the bound's earliest arrival."""
+    from jaxnav.sim import simulate
+    from jaxnav.sim.generator import generate_scenarios
+
+    scenarios = generate_scenarios("uniform", 3, 5)  # the set tests/test_verify.py simulates
+    results = simulate(scenarios, planner="improved")
+    rows = solvability_table(scenarios)
+    assert [r.scenario for r in rows] == [s.label for s in scenarios]
+    assert any(r["success"] for r in results)
+    for r, b in zip(results, rows):
+        if r["success"]:
+            assert b.optimistic == "goal"
+            assert b.optimistic_goal_time <= r["travel_time"] + 1e-6
+        if b.optimistic != "goal":
+            assert not r["success"]
+    text = summarise(rows, {s.label: r["reason"] for s, r in zip(scenarios, results)})
+    assert "| optimistic |" in text and "| lattice |" in text
+
+
+def test_bad_input(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="cell"):
+        solvability(_corridor(ObstacleSpec("static", (50.0, 50.0))), cell=0.0)
+    assert main([str(tmp_path / "nothing.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nothing.json" in err
