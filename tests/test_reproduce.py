@@ -190,6 +190,15 @@ def test_navigation_table_is_verified_and_seeded(runs):
     assert "Navigation on generated warehouses" in (a / "report.md").read_text()
     for planner in ("improved", "rrt-dwa"):  # the results are there to be rechecked
         assert (a / "navigation" / "results" / f"{planner}.jsonl").is_file()
+    # the improved planner's failures, each with a witness search (seeded: the same files)
+    import json
+    solv = json.loads((a / "navigation" / "navigation.json").read_text())["solvability"]
+    assert solv["planner"] == "improved"
+    assert solv["failures"] == round((1 - float(rows[0]["success_rate"])) * 2)
+    assert solv["verified"] == solv["witnessed"] <= solv["failures"]
+    wa, wb = (d / "navigation" / "results" / "witness.jsonl" for d in (a, b))
+    assert wa.read_text() == wb.read_text()
+    assert len(wa.read_text().splitlines()) == solv["witnessed"]
 
 
 @pytest.mark.slow

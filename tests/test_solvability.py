@@ -175,3 +175,27 @@ def test_bad_input(tmp_path, capsys):
     assert main([str(tmp_path / "nothing.json")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nothing.json" in err
+
+
+def _write(scn, tmp_path, name):
+    from jaxnav.sim.scenario import save_scenario
+    return save_scenario(scn, tmp_path / f"{name}.json")
+
+
+def test_unicycle_witness_is_a_verified_success(tmp_path):
+    from jaxnav.reproduce.solvability import unicycle_witness
+    from jaxnav.verify import verify_episode
+    crossing = ObstacleSpec("linear", (6.0, -2.25), (0.0, 0.5), 0.3)
+    scn = _corridor(crossing).with_(name="crossing")
+    f = _write(scn, tmp_path, "crossing")
+    w = unicycle_witness(f, beam=300)
+    assert w is not None and w["success"] and w["scenario"] == "crossing"
+    check = verify_episode(f, w, substeps=8)  # the independent checker: kinematics, clearance
+    assert check.ok, check.problems
+    assert w["travel_time"] >= solvability(scn).optimistic_goal_time - 1e-9
+    # from rest at 0.2 m/s^2 to 1 m/s takes 5 s: slower than the holonomic lattice robot
+    assert w["travel_time"] > solvability(scn).lattice_goal_time
+    assert unicycle_witness(f, beam=300) == w  # seeded
+    # the same corridor with a head-on obstacle has no solution: none is found
+    head_on = ObstacleSpec("linear", (11.0, 0.75), (-0.5, 0.0), 0.3)
+    assert unicycle_witness(_corridor(head_on), beam=300) is None

@@ -14,7 +14,10 @@ every planner's results to ``OUT/results/<planner>.jsonl`` (``jaxnav simulate --
 that any number can be rechecked with ``jaxnav verify``. Written: ``navigation.csv`` (one row
 per planner: success, collision, timeout and no-path rates with Wilson 95 % intervals, successes
 that the verifier confirms, mean travel time of the successes, compute time), ``navigation.md``
-and ``navigation.json`` (also the failures per obstacle motion kind).
+and ``navigation.json`` (also the failures per obstacle motion kind, and whether the scenarios
+forced the first planner's failures: ``OUT/results/witness.jsonl`` holds, for each, a verified
+trajectory of the same robot that knows the obstacles' future when the search finds one;
+:mod:`jaxnav.reproduce.solvability`).
 """
 
 from __future__ import annotations
@@ -97,18 +100,49 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
             f"{ok_success}/{counts['goal']} successes confirmed, {len(check.problems)} problems")
         for p in check.problems[:5]:
             log(f"  verify: {p}")
+    solv = _witnesses(out, files, planners, log)
     present = {}
     for lab in labels:
         for m in set(lab):
             present[m] = present.get(m, 0) + 1
-    md = _markdown(rows, by_motion, present, count, seed)
+    md = _markdown(rows, by_motion, present, count, seed, solv)
     _write_csv(rows, out / "navigation.csv")
     (out / "navigation.md").write_text(md)
     (out / "navigation.json").write_text(json.dumps(
         {"count": count, "seed": seed, "rows": rows, "failures_by_motion": by_motion,
-         "scenarios_with_motion": present}, indent=1, default=float) + "\n")
+         "scenarios_with_motion": present, "solvability": solv}, indent=1,
+        default=float) + "\n")
     return {"rows": rows, "markdown": md, "by_motion": by_motion,
             "files": ["navigation.csv", "navigation.md", "navigation.json"]}
+
+
+def _witnesses(out: Path, files, planners, log) -> dict | None:
+    """For every scenario the first planner failed, a verified trajectory of the same unicycle
+    robot that knows the obstacles' future (:func:`jaxnav.reproduce.solvability.unicycle_witness`),
+    written to ``results/witness.jsonl``: which failures the scenarios themselves forced."""
+    from jaxnav.reproduce.solvability import unicycle_witness
+    from jaxnav.verify import verify_episode
+
+    planner = planners[0]
+    lines = (out / "results" / f"{planner}.jsonl").read_text().splitlines()
+    failed = [(f, json.loads(line)) for f, line in zip(files, lines)]
+    failed = [(f, r) for f, r in failed if not r["success"]]
+    t0 = time.perf_counter()
+    found, verified, missing = [], 0, []
+    for f, r in failed:
+        w = unicycle_witness(f)
+        if w is None:
+            missing.append(r["scenario"])
+            continue
+        found.append(w)
+        verified += verify_episode(f, w).ok
+    with open(out / "results" / "witness.jsonl", "w") as fh:
+        fh.writelines(json.dumps(w) + "\n" for w in found)
+    log(f"witnesses: {len(found)} of the {len(failed)} {planner} failures solved by an "
+        f"omniscient unicycle, {verified} verified ({time.perf_counter() - t0:.1f} s)")
+    return {"planner": planner, "failures": len(failed), "witnessed": len(found),
+            "verified": verified, "not_found": missing,
+            "by_reason": {k: sum(r["reason"] == k for _, r in failed) for k in REASONS}}
 
 
 def _write_csv(rows, path):
@@ -123,7 +157,7 @@ def _pct(rate, lo, hi):
     return "–" if not np.isfinite(rate) else f"{100 * rate:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def _markdown(rows, by_motion, present, count, seed) -> str:
+def _markdown(rows, by_motion, present, count, seed, solv=None) -> str:
     lines = [f"Navigation on {count} generated warehouse scenarios (`jaxnav generate --kind "
              f"warehouse --count {count} --seed {seed} --scenarios`; 1-4 moving obstacles at "
              "0.2-0.8 m/s crossing, head-on or weaving across the planned path). Rates with "
@@ -147,4 +181,15 @@ def _markdown(rows, by_motion, present, count, seed) -> str:
     for r in rows:
         f = by_motion[r["planner"]]
         lines.append(f"| {r['planner']} | " + " | ".join(str(f.get(k, 0)) for k in kinds) + " |")
+    if solv and solv["failures"]:
+        lines += ["", f"Were the failures forced? For each of the {solv['failures']} scenarios "
+                  f"{solv['planner']} failed, a beam search for the same unicycle robot (its "
+                  "speed, turn-rate and acceleration limits) that knows every obstacle's future "
+                  f"found a successful trajectory in {solv['witnessed']} "
+                  f"({solv['verified']} confirmed by `jaxnav verify`; "
+                  "`results/witness.jsonl`). Those scenarios can be solved: the failures there "
+                  "are the planner's (its prediction of the obstacles and its short horizon), "
+                  "not the scenarios'."
+                  + (f" None found for: {', '.join(solv['not_found'])} (which proves nothing)."
+                     if solv["not_found"] else "")]
     return "\n".join(lines) + "\n"

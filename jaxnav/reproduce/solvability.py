@@ -25,17 +25,23 @@ A scenario that the lattice robot solves is solvable for a holonomic robot; one 
 bound fails is unsolvable for every robot; the unicycle of the paper (``omega_max`` 20 deg/s,
 ``a_max`` 0.2 m/s^2, no reversing) can do at most what the holonomic one does.
 
+:func:`unicycle_witness` goes further for that robot itself: a seeded beam search, with the
+obstacles' future known, for a trajectory within all its limits, returned as an episode result
+that :mod:`jaxnav.verify` checks (finding none proves nothing).
+
     from jaxnav.reproduce.solvability import solvability
     print(solvability("scenarios/warehouse-s7-00012.json"))
 
     python -m jaxnav.reproduce.solvability "out/navigation/scenarios/*.json" \\
-        --results out/navigation/results/improved.jsonl --csv solvability.csv
+        --results out/navigation/results/improved.jsonl --csv solvability.csv \\
+        --witness witnesses.jsonl   # then: jaxnav verify witnesses.jsonl out/.../*.json
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
+import heapq
 import json
 import math
 import sys
@@ -246,6 +252,204 @@ def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT) -> Solv
                        lattice=lat, lattice_goal_time=lat_t, cell=h)
 
 
+@numba.njit(cache=True, nogil=True)
+def _cost_to_go(free, goal, h):
+    """Geodesic metres from each cell to the nearest ``goal`` cell through ``free`` cells
+    (8-connected Dijkstra, diagonal steps ``h sqrt 2``); inf where none is reachable."""
+    hh, ww = free.shape
+    dist = np.full((hh, ww), np.inf)
+    heap = [(0.0, 0)]
+    heap.pop()
+    for y in range(hh):
+        for x in range(ww):
+            if goal[y, x] and free[y, x]:
+                dist[y, x] = 0.0
+                heapq.heappush(heap, (0.0, y * ww + x))
+    diag = h * math.sqrt(2.0)
+    while len(heap) > 0:
+        d, i = heapq.heappop(heap)
+        y, x = i // ww, i % ww
+        if d > dist[y, x]:
+            continue
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                if dy == 0 and dx == 0:
+                    continue
+                ny, nx = y + dy, x + dx
+                if ny < 0 or ny >= hh or nx < 0 or nx >= ww or not free[ny, nx]:
+                    continue
+                nd = d + (diag if dx != 0 and dy != 0 else h)
+                if nd < dist[ny, nx]:
+                    dist[ny, nx] = nd
+                    heapq.heappush(heap, (nd, ny * ww + nx))
+    return dist
+
+
+def _robot_limits(scn) -> dict:
+    from jaxnav.dwa.types import DWAConfig
+    c = DWAConfig()
+    lim = dict(v_max=c.v_max, v_min=c.v_min, omega_max=c.omega_max, a_max=c.a_max,
+               alpha_max=c.alpha_max)
+    lim.update({k: float(v) for k, v in scn.robot.items() if k in lim})
+    return lim
+
+
+def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: int = 4,
+                     margin: float = 0.01, cell: float = 0.05, dt: float = DEFAULT_DT,
+                     seed: int = 0) -> dict | None:
+    """Search for a successful trajectory of the scenario's unicycle robot (its speed, turn rate
+    and both acceleration limits; no reversing unless ``v_min < 0``) that knows every
+    obstacle's future: a beam search in space-time.
+
+    Every ``macro`` control periods each kept state branches into 9: the speed and the turn rate
+    each change by ``-1, 0, +1`` times their acceleration limit per period (clipped to the
+    limits). A branch survives when the robot disc keeps ``margin`` (m) from the map (a
+    distance-field lower bound) and from every present obstacle at each period's end and
+    ``substeps`` points along its arc. Of the survivors the ``beam`` states are kept: one per
+    (0.1 m, 0.1 m, 15 deg, 0.05 m/s) bin, half of them those nearest the goal by geodesic
+    cost-to-go, half drawn at random from the rest (seeded), so that waiting and detours stay
+    in the beam.
+
+    Returns a result dict as ``jaxnav simulate --json`` prints it (``trajectory`` rows ``t, x, y,
+    theta, v, omega``, ``success``, ``travel_time``, ...) that :func:`jaxnav.verify.verify_episode`
+    can check, or None when the beam finds none (which proves nothing).
+    """
+    scn = _scenario(scenario)
+    lim = _robot_limits(scn)
+    grid: Grid = scn.grid
+    s = max(1, round(grid.resolution / cell))
+    h = grid.resolution / s
+    static = grid.subdivided_distance_field(s)
+    hh, ww = static.shape
+    r = scn.robot_radius
+    tol = scn.goal_tolerance if scn.goal_tolerance is not None else DEFAULT_GOAL_TOLERANCE
+    n_steps = int(math.ceil(scn.time_limit / dt - 1e-6))
+    yc, xc = np.mgrid[0:hh, 0:ww]
+    gx, gy = scn.goal
+    goal_cells = np.hypot((xc + 0.5) * h - gx, (yc + 0.5) * h - gy) <= tol - 1e-3
+    cost = _cost_to_go(static >= r + margin, goal_cells, h)
+    rng = np.random.default_rng(seed)
+
+    def static_gap(x, y):  # a lower bound on the distance to the blocked squares, minus r
+        cx = np.clip((x / h).astype(np.int64), 0, ww - 1)
+        cy = np.clip((y / h).astype(np.int64), 0, hh - 1)
+        off = np.hypot(x - (cx + 0.5) * h, y - (cy + 0.5) * h)
+        inside = (x >= 0) & (y >= 0) & (x < ww * h) & (y < hh * h)
+        return np.where(inside, static[cy, cx] - off, -1.0) - r
+
+    def obstacle_gap(x, y, t):
+        gap = np.full(x.shape, np.inf)
+        for o in scn.obstacles:
+            c = np.array([o.position_at(tt) for tt in np.atleast_1d(t)])
+            d = np.hypot(x - c[:, 0:1], y - c[:, 1:2]) - o.radius - r
+            present = np.atleast_1d(t)[:, None] >= o.appear_at - 1e-3
+            gap = np.where(present, np.minimum(gap, d), gap)
+        return gap
+
+    # beam state: pose (x, y, th), control (v, w); history per macro step: parent, choice
+    x, y, th = (np.array([c], float) for c in scn.start)
+    v, w = np.zeros(1), np.zeros(1)
+    choices = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], float)
+    history = []
+    bins = (int(ww * h / 0.1) + 1, int(hh * h / 0.1) + 1, 24,
+            int((lim["v_max"] - lim["v_min"]) / 0.05) + 1)
+    frac = (np.arange(1, substeps + 1) / (substeps + 1))[:, None]
+    k = 0
+    while k < n_steps:
+        m = min(macro, n_steps - k)
+        n = x.size
+        px, py, pth, pv, pw = (np.repeat(a, 9) for a in (x, y, th, v, w))
+        ch = np.tile(np.arange(9), n)
+        acc = choices[ch]
+        alive = np.ones(n * 9, bool)
+        reached_at = np.full(n * 9, -1)
+        for j in range(m):
+            pv = np.clip(pv + acc[:, 0] * lim["a_max"] * dt, lim["v_min"], lim["v_max"])
+            pw = np.clip(pw + acc[:, 1] * lim["alpha_max"] * dt, -lim["omega_max"],
+                         lim["omega_max"])
+            t0 = (k + j) * dt
+            # the arc at the substeps and the period's end
+            ts = np.concatenate([frac[:, 0], [1.0]])[:, None] * dt  # (S+1, 1)
+            phi = pw[None, :] * ts
+            chord = pv[None, :] * ts * np.sinc(phi / (2 * np.pi))
+            mid = pth[None, :] + 0.5 * phi
+            ax = px[None, :] + chord * np.cos(mid)
+            ay = py[None, :] + chord * np.sin(mid)
+            gap = np.minimum(static_gap(ax, ay), obstacle_gap(ax, ay, t0 + ts[:, 0]))
+            alive &= (gap >= margin).all(axis=0)
+            px, py, pth = ax[-1], ay[-1], pth + pw * dt
+            at_goal = alive & (reached_at < 0) & (np.hypot(px - gx, py - gy) <= tol - 1e-3)
+            reached_at[at_goal] = j
+        win = np.flatnonzero(reached_at >= 0)
+        if win.size:
+            i = int(win[np.argmin(reached_at[win])])
+            history.append((np.arange(n).repeat(9), ch))
+            return _witness_result(scn, history, i, int(reached_at[i]) + 1, choices, lim, dt,
+                                   tol, macro, n_steps)
+        keep = np.flatnonzero(alive)
+        if keep.size == 0:
+            return None
+        ex, ey, eth, ev = px[keep], py[keep], pth[keep], pv[keep]
+        cx = np.clip((ex / h).astype(np.int64), 0, ww - 1)
+        cy = np.clip((ey / h).astype(np.int64), 0, hh - 1)
+        c = cost[cy, cx]
+        key = np.ravel_multi_index(  # the bin; survivors lie inside the map
+            (np.floor(ex / 0.1).astype(np.int64), np.floor(ey / 0.1).astype(np.int64),
+             np.floor((eth % (2 * np.pi)) / math.radians(15)).astype(np.int64) % 24,
+             np.floor((ev - lim["v_min"]) / 0.05).astype(np.int64)), bins, mode="clip")
+        order = np.lexsort((c, key))
+        first = np.ones(order.size, bool)
+        first[1:] = key[order[1:]] != key[order[:-1]]
+        uniq = order[first]
+        uniq = uniq[np.isfinite(c[uniq])]
+        if uniq.size == 0:
+            return None
+        uniq = uniq[np.argsort(c[uniq], kind="stable")]
+        if uniq.size > beam:
+            best = uniq[:beam // 2]
+            rest = rng.choice(uniq[beam // 2:], beam - beam // 2, replace=False)
+            uniq = np.concatenate([best, rest])
+        sel = keep[uniq]
+        history.append((np.arange(n).repeat(9)[sel], ch[sel]))
+        x, y, th, v, w = px[sel], py[sel], pth[sel], pv[sel], pw[sel]
+        k += m
+    return None
+
+
+def _witness_result(scn, history, last, last_steps, choices, lim, dt, tol, macro, n_steps
+                    ) -> dict:
+    """Replay the beam's choices from the start into trajectory rows (the same arithmetic as
+    the search) and wrap them as an episode result."""
+    picks = []
+    i = last
+    for parent, ch in reversed(history):
+        picks.append(int(ch[i]))
+        i = int(parent[i])
+    picks.reverse()
+    x, y, th = scn.start
+    v = w = 0.0
+    rows = [[0.0, x, y, th, 0.0, 0.0]]
+    k = 0
+    for n_macro, c in enumerate(picks):
+        a, b = choices[c]
+        m = last_steps if n_macro == len(picks) - 1 else min(macro, n_steps - k)
+        for _ in range(m):
+            v = float(np.clip(v + a * lim["a_max"] * dt, lim["v_min"], lim["v_max"]))
+            w = float(np.clip(w + b * lim["alpha_max"] * dt, -lim["omega_max"],
+                              lim["omega_max"]))
+            phi = w * dt
+            chord = v * dt * float(np.sinc(phi / (2 * np.pi)))
+            mid = th + 0.5 * phi
+            x, y, th = x + chord * math.cos(mid), y + chord * math.sin(mid), th + phi
+            k += 1
+            rows.append([k * dt, x, y, th, v, w])
+    xy = np.array(rows)[:, 1:3]
+    return {"scenario": scn.label, "planner": "unicycle-witness", "success": True,
+            "collision": False, "reason": "goal", "goal_tolerance": tol,
+            "travel_time": k * dt, "path_length": float(np.hypot(*np.diff(xy, axis=0).T).sum()),
+            "min_clearance": None, "trajectory": rows}
+
+
 def solvability_table(scenarios, *, cell: float = 0.05, dt: float = DEFAULT_DT,
                       workers: int | None = None) -> list[Solvability]:
     """:func:`solvability` of each scenario (files or objects), in order, on ``workers``
@@ -303,6 +507,11 @@ def main(argv=None) -> int:
                     "lines) to split its failures by the bounds")
     ap.add_argument("--cell", type=float, default=0.05, help="grid cell side, m (default 0.05)")
     ap.add_argument("--csv", type=Path, help="write one row per scenario here")
+    ap.add_argument("--witness", type=Path, metavar="JSONL",
+                    help="also search, for each scenario (with --results: each the planner "
+                         "failed), a successful trajectory of the scenario's unicycle robot that "
+                         "knows the obstacles' future, and write those found here (check them "
+                         "with jaxnav verify)")
     a = ap.parse_args(argv)
     try:
         files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
@@ -315,6 +524,13 @@ def main(argv=None) -> int:
         import pandas as pd
         pd.DataFrame([asdict(r) for r in rows]).to_csv(a.csv, index=False)
     print(summarise(rows, results))
+    if a.witness:
+        todo = [(f, r.scenario) for f, r in zip(files, rows)
+                if results is None or results.get(r.scenario, "goal") != "goal"]
+        found = [w for w in (unicycle_witness(f) for f, _ in todo) if w is not None]
+        with open(a.witness, "w") as fh:
+            fh.writelines(json.dumps(w) + "\n" for w in found)
+        print(f"\nunicycle witnesses: {len(found)} of {len(todo)} scenarios, in {a.witness}")
     return 0
 
 
