@@ -195,7 +195,7 @@ def test_navigation_table_is_verified_and_seeded(runs):
     solv = json.loads((a / "navigation" / "navigation.json").read_text())["solvability"]
     assert solv["planner"] == "improved"
     assert solv["failures"] == round((1 - float(rows[0]["success_rate"])) * 2)
-    assert solv["verified"] == solv["witnessed"] <= solv["failures"]
+    assert solv["witnessed"] + len(solv["not_found"]) + len(solv["rejected"]) == solv["failures"]
     wa, wb = (d / "navigation" / "results" / "witness.jsonl" for d in (a, b))
     assert wa.read_text() == wb.read_text()
     assert len(wa.read_text().splitlines()) == solv["witnessed"]

@@ -169,12 +169,91 @@ def test_planner_successes_are_within_the_optimistic_bound():
     assert "| optimistic |" in text and "| lattice |" in text
 
 
+def test_the_slack_admits_a_passage_no_cell_centre_clears():
+    # one 0.62 m cell wide corridor: the robot (r 0.3) passes on its centre line with 1 cm to
+    # spare, but no centre of the 12 x 12 sub-cells is 0.3 m from both walls (the nearest two
+    # are 0.284 m): the optimistic bound must still let it through, the lattice cannot
+    occ = np.ones((3, 12), bool)
+    occ[1, :] = False
+    scn = Scenario(grid=Grid(occ, 0.62), start=(0.62, 0.93, 0.0), goal=(6.8, 0.93),
+                   time_limit=20.0, goal_tolerance=0.3)
+    s = solvability(scn)
+    assert s.optimistic == "goal"
+    assert s.lattice == "collision"
+
+
+def test_the_start_decides_as_the_simulator_does():
+    g = _room(40, 12)
+    on_start = ObstacleSpec("linear", (1.0, 1.5), (10.0, 0.0), 0.3)  # gone after 0.1 s
+    s = solvability(Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(8.0, 1.5),
+                             obstacles=(on_start,), time_limit=30.0))
+    assert s.optimistic == s.lattice == "collision"
+    s = solvability(Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(1.2, 1.5), time_limit=30.0))
+    assert s.optimistic == s.lattice == "goal" and s.optimistic_goal_time == 0.0
+
+
+def test_limits_and_tolerance_overrides():
+    g = _room(40, 12)
+    scn = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(9.0, 1.5), time_limit=30.0,
+                   robot={"v_min": -2.0, "v_max": 0.5})
+    s = solvability(scn)  # a reversing robot is as fast backwards: 2 m/s
+    assert s.optimistic_goal_time <= (8.0 - 0.3) / 2.0 + 1e-9
+    wide = solvability(scn.with_(robot={}), goal_tolerance=2.0)
+    narrow = solvability(scn.with_(robot={}))
+    assert wide.lattice_goal_time < narrow.lattice_goal_time - 1.5
+
+
+def _failed_navigation(tmp_path):
+    """A navigation output folder whose 'improved' planner failed the crossing corridor."""
+    import json
+    crossing = ObstacleSpec("linear", (6.0, -2.25), (0.0, 0.5), 0.3)
+    f = _write(_corridor(crossing).with_(name="crossing"), tmp_path, "crossing")
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "improved.jsonl").write_text(json.dumps(
+        {"scenario": "crossing", "success": False, "reason": "collision"}) + "\n")
+    return f
+
+
+def test_navigation_witnesses_are_written_and_verified(tmp_path):
+    from jaxnav.reproduce.navigation import _witnesses
+    from jaxnav.verify import verify_results
+    f = _failed_navigation(tmp_path)
+    solv = _witnesses(tmp_path, [f], ("improved", "rrt-dwa"), lambda msg: None)
+    assert solv["failures"] == solv["witnessed"] == 1 and not solv["not_found"]
+    assert solv["by_reason"]["collision"] == 1
+    path = tmp_path / "results" / "witness.jsonl"
+    assert len(path.read_text().splitlines()) == 1
+    assert verify_results(path, [f]).ok
+
+
+def test_cli_witnesses_and_files(tmp_path, capsys):
+    import json
+    f = _failed_navigation(tmp_path)
+    out, csv = tmp_path / "w.jsonl", tmp_path / "s.csv"
+    assert main([str(f), "--results", str(tmp_path / "results" / "improved.jsonl"),
+                 "--csv", str(csv), "--witness", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| optimistic | 1 (100.0 %)" in text and "unicycle witnesses: 1 of 1" in text
+    (w,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert w["success"] and w["scenario"] == "crossing"
+    assert "crossing" in csv.read_text()
+
+
 def test_bad_input(tmp_path, capsys):
+    scn = _corridor(ObstacleSpec("static", (50.0, 50.0)))
     with pytest.raises(ConfigError, match="cell"):
-        solvability(_corridor(ObstacleSpec("static", (50.0, 50.0))), cell=0.0)
-    assert main([str(tmp_path / "nothing.json")]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "nothing.json" in err
+        solvability(scn, cell=0.0)
+    with pytest.raises(ConfigError, match="cell"):
+        solvability(scn, cell=1e-5)  # 6 x 10^9 cells
+    f = _write(scn.with_(name="c"), tmp_path, "c")
+    for args, what in (([str(tmp_path / "nothing.json")], "nothing.json"),
+                       ([str(f), "--results", str(tmp_path / "none.jsonl")], "none.jsonl"),
+                       ([str(f), "--results", str(tmp_path)], str(tmp_path)),
+                       ([str(f), "--csv", str(tmp_path / "no" / "s.csv")], "--csv"),
+                       ([str(f), "--witness", str(tmp_path / "w.txt")], "--witness")):
+        assert main(args) == 2, args
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and what in err, (args, err)
 
 
 def _write(scn, tmp_path, name):
@@ -196,6 +275,10 @@ def test_unicycle_witness_is_a_verified_success(tmp_path):
     # from rest at 0.2 m/s^2 to 1 m/s takes 5 s: slower than the holonomic lattice robot
     assert w["travel_time"] > solvability(scn).lattice_goal_time
     assert unicycle_witness(f, beam=300) == w  # seeded
+    rows = np.array(w["trajectory"])
+    assert len(rows) - 1 == round(w["travel_time"] / 0.1)
+    gap = np.hypot(rows[:, 1] - 11.4, rows[:, 2] - 0.75)
+    assert gap[-1] <= 0.3 and (gap[:-1] > 0.3).all()  # it ends at the first row in tolerance
     # the same corridor with a head-on obstacle has no solution: none is found
     head_on = ObstacleSpec("linear", (11.0, 0.75), (-0.5, 0.0), 0.3)
     assert unicycle_witness(_corridor(head_on), beam=300) is None

@@ -128,20 +128,22 @@ def _witnesses(out: Path, files, planners, log) -> dict | None:
     failed = [(f, json.loads(line)) for f, line in zip(files, lines)]
     failed = [(f, r) for f, r in failed if not r["success"]]
     t0 = time.perf_counter()
-    found, verified, missing = [], 0, []
+    found, missing, rejected = [], [], []
     for f, r in failed:
         w = unicycle_witness(f)
         if w is None:
             missing.append(r["scenario"])
-            continue
-        found.append(w)
-        verified += verify_episode(f, w).ok
+        elif verify_episode(f, w).ok:  # only what the outside checker confirms counts
+            found.append(w)
+        else:
+            rejected.append(r["scenario"])
     with open(out / "results" / "witness.jsonl", "w") as fh:
         fh.writelines(json.dumps(w) + "\n" for w in found)
-    log(f"witnesses: {len(found)} of the {len(failed)} {planner} failures solved by an "
-        f"omniscient unicycle, {verified} verified ({time.perf_counter() - t0:.1f} s)")
+    log(f"witnesses: {len(found)} of the {len(failed)} {planner} failures solved by the same "
+        f"robot knowing the obstacles' future, verified ({time.perf_counter() - t0:.1f} s)"
+        + (f"; {len(rejected)} found but rejected by the verifier" if rejected else ""))
     return {"planner": planner, "failures": len(failed), "witnessed": len(found),
-            "verified": verified, "not_found": missing,
+            "not_found": missing, "rejected": rejected,
             "by_reason": {k: sum(r["reason"] == k for _, r in failed) for k in REASONS}}
 
 
@@ -185,11 +187,11 @@ def _markdown(rows, by_motion, present, count, seed, solv=None) -> str:
         lines += ["", f"Were the failures forced? For each of the {solv['failures']} scenarios "
                   f"{solv['planner']} failed, a beam search for the same unicycle robot (its "
                   "speed, turn-rate and acceleration limits) that knows every obstacle's future "
-                  f"found a successful trajectory in {solv['witnessed']} "
-                  f"({solv['verified']} confirmed by `jaxnav verify`; "
-                  "`results/witness.jsonl`). Those scenarios can be solved: the failures there "
-                  "are the planner's (its prediction of the obstacles and its short horizon), "
-                  "not the scenarios'."
+                  f"found a successful trajectory, confirmed by `jaxnav verify`, in "
+                  f"{solv['witnessed']} (`results/witness.jsonl`): the scenarios themselves did "
+                  "not force those failures."
                   + (f" None found for: {', '.join(solv['not_found'])} (which proves nothing)."
-                     if solv["not_found"] else "")]
+                     if solv["not_found"] else "")
+                  + (f" Found but rejected by the verifier: {', '.join(solv['rejected'])}."
+                     if solv["rejected"] else "")]
     return "\n".join(lines) + "\n"

@@ -59,8 +59,10 @@ from jaxnav.grid import Grid
 #: Outcome codes of the reachability kernel (the simulator's ``reason`` names).
 GOAL, COLLISION, TIMEOUT = 1, 2, 3
 OUTCOMES = {GOAL: "goal", COLLISION: "collision", TIMEOUT: "timeout"}
-#: Control period (s) and speed limit (m/s) of the simulator's default configuration.
-DEFAULT_DT, DEFAULT_V_MAX, DEFAULT_GOAL_TOLERANCE = 0.1, 1.0, 0.3
+#: The control period (s) of the simulator's default configuration (``DWAConfig().dt``).
+DEFAULT_DT = 0.1
+#: The most fine cells a bound's grid may have (a 24 x 24 m map at 5 cm has 230 400).
+MAX_CELLS = 50_000_000
 
 
 @dataclass(frozen=True)
@@ -182,26 +184,68 @@ def _scenario(item):
     return item if isinstance(item, Scenario) else load_scenario(item)
 
 
-def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT) -> Solvability:
-    """Both reachability bounds of one scenario (a :class:`~jaxnav.sim.Scenario` or a file).
-
-    ``cell`` (m) is rounded so that it divides the map resolution; the robot's speed limit, radius
-    and goal tolerance are the scenario's (else the simulator's defaults).
-    """
-    scn = _scenario(scenario)
+def _setting(scn, cell, dt, goal_tolerance):
+    """The fine grid (subdivision, side h, its distance field) and the robot's limits and goal
+    tolerance: the scenario's, else ``goal_tolerance``, else the simulator's defaults."""
+    from jaxnav.dwa.types import DWAParams
     if not (cell > 0 and math.isfinite(cell)):
         raise ConfigError(f"must be a positive number of metres, got {cell!r}", field="cell")
     if not (dt > 0 and math.isfinite(dt)):
         raise ConfigError(f"must be a positive number of seconds, got {dt!r}", field="dt")
     grid: Grid = scn.grid
     s = max(1, round(grid.resolution / cell))
-    h = grid.resolution / s
-    static = grid.subdivided_distance_field(s)  # outside the map counts as blocked
+    if grid.height * grid.width * s * s > MAX_CELLS:
+        raise ConfigError(f"{cell!r} m splits the {grid.width} x {grid.height} map into "
+                          f"{grid.height * grid.width * s * s} cells, more than {MAX_CELLS}",
+                          field="cell")
+    tol = scn.goal_tolerance if scn.goal_tolerance is not None else goal_tolerance
+    if tol is None:
+        tol = float(DWAParams.default().goal_tolerance)
+    if not (tol > 0 and math.isfinite(tol)):
+        raise ConfigError(f"must be a positive number of metres, got {tol!r}",
+                          field="goal_tolerance")
+    return s, grid.resolution / s, grid.subdivided_distance_field(s), _robot_limits(scn), tol
+
+
+def _start_outcome(scn, tol) -> str | None:
+    """``collision`` when the start pose overlaps the map or an obstacle present at t = 0, and
+    ``goal`` when it is within the tolerance, as the simulator's first state decides; else
+    None."""
+    from jaxnav.sim.clearance import static_distance_numpy
+    xy = np.asarray(scn.start[:2], float)
+    r = scn.robot_radius
+    gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy) - r
+    for o in scn.obstacles:
+        if o.appear_at <= 0.0:
+            gap = min(gap, float(np.hypot(*(xy - o.position_at(0.0)))) - o.radius - r)
+    if gap < 0:
+        return "collision"
+    if math.hypot(xy[0] - scn.goal[0], xy[1] - scn.goal[1]) <= tol:
+        return "goal"
+    return None
+
+
+def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT,
+                goal_tolerance: float | None = None) -> Solvability:
+    """Both reachability bounds of one scenario (a :class:`~jaxnav.sim.Scenario` or a file).
+
+    ``cell`` (m) is rounded so that it divides the map resolution. The robot's radius and limits
+    are the scenario's, else the simulator's defaults (``DWAConfig()``); its top speed is
+    ``max(v_max, -v_min)`` (a reversing robot is as fast backwards). The goal tolerance is the
+    scenario's, else ``goal_tolerance``, else ``DWAParams.default()``'s; ``dt`` is the control
+    period the simulator judges at.
+    """
+    scn = _scenario(scenario)
+    _s, h, static, lim, tol = _setting(scn, cell, dt, goal_tolerance)
     hh, ww = static.shape
     r = scn.robot_radius
-    v_max = float(scn.robot.get("v_max", DEFAULT_V_MAX))
-    tol = scn.goal_tolerance if scn.goal_tolerance is not None else DEFAULT_GOAL_TOLERANCE
+    v_max = max(lim["v_max"], -lim["v_min"])
     n_steps = int(math.ceil(scn.time_limit / dt - 1e-6))
+    first = _start_outcome(scn, tol)
+    if first is not None:
+        t = 0.0 if first == "goal" else float("nan")
+        return Solvability(scenario=scn.label, optimistic=first, optimistic_goal_time=t,
+                           lattice=first, lattice_goal_time=t, cell=h)
     obs = scn.obstacles
     p0 = np.array([o.position for o in obs], np.float64).reshape(-1, 2)
     vel = np.array([o.velocity if o.kind != "static" else (0.0, 0.0) for o in obs],
@@ -218,7 +262,7 @@ def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT) -> Solv
     gx, gy = scn.goal
 
     def run(optimistic: bool):
-        slack = h / math.sqrt(2.0) if optimistic else 0.0
+        slack = h / math.sqrt(2.0) + 1e-6 if optimistic else 0.0  # 1 um: float32 rounding
         free = static >= r - slack
         need = np.maximum(r + radii - slack, 0.0)
         if optimistic:  # the goal disc meets the cell square
@@ -296,7 +340,7 @@ def _robot_limits(scn) -> dict:
 
 def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: int = 4,
                      margin: float = 0.01, cell: float = 0.05, dt: float = DEFAULT_DT,
-                     seed: int = 0) -> dict | None:
+                     goal_tolerance: float | None = None, seed: int = 0) -> dict | None:
     """Search for a successful trajectory of the scenario's unicycle robot (its speed, turn rate
     and both acceleration limits; no reversing unless ``v_min < 0``) that knows every
     obstacle's future: a beam search in space-time.
@@ -312,18 +356,21 @@ def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: in
 
     Returns a result dict as ``jaxnav simulate --json`` prints it (``trajectory`` rows ``t, x, y,
     theta, v, omega``, ``success``, ``travel_time``, ...) that :func:`jaxnav.verify.verify_episode`
-    can check, or None when the beam finds none (which proves nothing).
+    can check, or None when the beam finds none (which proves nothing) or the start already
+    decides the episode. Limits and goal tolerance as for :func:`solvability`; the search ends at
+    the last control time within the time limit.
     """
     scn = _scenario(scenario)
-    lim = _robot_limits(scn)
-    grid: Grid = scn.grid
-    s = max(1, round(grid.resolution / cell))
-    h = grid.resolution / s
-    static = grid.subdivided_distance_field(s)
+    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0 or not margin >= 0:
+        raise ConfigError(f"beam and macro must be >= 1, substeps and margin >= 0; got beam="
+                          f"{beam!r}, macro={macro!r}, substeps={substeps!r}, margin={margin!r}",
+                          field="beam")
+    _s, h, static, lim, tol = _setting(scn, cell, dt, goal_tolerance)
+    if _start_outcome(scn, tol) is not None:
+        return None
     hh, ww = static.shape
     r = scn.robot_radius
-    tol = scn.goal_tolerance if scn.goal_tolerance is not None else DEFAULT_GOAL_TOLERANCE
-    n_steps = int(math.ceil(scn.time_limit / dt - 1e-6))
+    n_steps = int(math.floor(scn.time_limit / dt + 1e-6))
     yc, xc = np.mgrid[0:hh, 0:ww]
     gx, gy = scn.goal
     goal_cells = np.hypot((xc + 0.5) * h - gx, (yc + 0.5) * h - gy) <= tol - 1e-3
@@ -484,8 +531,13 @@ def summarise(rows: list[Solvability], results: dict[str, str] | None = None) ->
 
 
 def _read_results(path: Path) -> dict[str, str]:
+    """scenario label -> ``reason`` from ``jaxnav simulate --json`` lines."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise JaxnavError(f"cannot read the results: {e}", file=str(path)) from None
     out = {}
-    for i, line in enumerate(path.read_text().splitlines(), 1):
+    for i, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         try:
@@ -514,9 +566,12 @@ def main(argv=None) -> int:
                          "with jaxnav verify)")
     a = ap.parse_args(argv)
     try:
+        from jaxnav.cli import _check_output_file
+        _check_output_file(a.csv, "--csv", (".csv",))
+        _check_output_file(a.witness, "--witness", (".jsonl", ".json"))
+        results = _read_results(a.results) if a.results else None
         files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
         rows = solvability_table(files, cell=a.cell)
-        results = _read_results(a.results) if a.results else None
     except JaxnavError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -524,13 +579,19 @@ def main(argv=None) -> int:
         import pandas as pd
         pd.DataFrame([asdict(r) for r in rows]).to_csv(a.csv, index=False)
     print(summarise(rows, results))
+    if results is not None:
+        missing = sum(r.scenario not in results for r in rows)
+        if missing:
+            print(f"\n{missing} of the scenarios have no result in {a.results}")
     if a.witness:
-        todo = [(f, r.scenario) for f, r in zip(files, rows)
-                if results is None or results.get(r.scenario, "goal") != "goal"]
-        found = [w for w in (unicycle_witness(f) for f, _ in todo) if w is not None]
+        # the planner's failures (all scenarios without --results), unless already ruled out
+        todo = [f for f, r in zip(files, rows) if r.optimistic == "goal" and (
+            results is None or results.get(r.scenario, "goal") != "goal")]
+        found = [w for w in (unicycle_witness(f, cell=a.cell) for f in todo) if w is not None]
         with open(a.witness, "w") as fh:
             fh.writelines(json.dumps(w) + "\n" for w in found)
-        print(f"\nunicycle witnesses: {len(found)} of {len(todo)} scenarios, in {a.witness}")
+        print(f"\nunicycle witnesses: {len(found)} of {len(todo)} scenarios, in {a.witness} "
+              "(check them with jaxnav verify)")
     return 0
 
 
