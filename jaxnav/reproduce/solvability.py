@@ -338,21 +338,189 @@ def _robot_limits(scn) -> dict:
     return lim
 
 
+#: The beam's state bins: x and y (m), heading (rad), speed (m/s).
+BIN_XY, BIN_HEADING, BIN_SPEED = 0.1, math.radians(15.0), 0.05
+#: The 9 control changes per period: (speed, turn rate) in units of their acceleration limits.
+CHOICES = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], float)
+
+
+@dataclass(frozen=True)
+class SearchWorld:
+    """What the beam search needs of one scenario: the fine distance field, the geodesic
+    cost-to-go, the robot and the goal."""
+
+    scenario: object  # the Scenario
+    h: float  # m, fine cell side
+    static: np.ndarray  # (H, W) m, fine cell centres to the nearest blocked square
+    cost: np.ndarray  # (H, W) m, geodesic distance to the goal disc (inf: unreachable)
+    limits: dict  # v_max, v_min, omega_max, a_max, alpha_max
+    radius: float
+    goal: tuple
+    tolerance: float
+    dt: float
+    margin: float  # m, the clearance every searched trajectory keeps
+
+    def static_gap(self, x, y):
+        """A lower bound on each point's distance to the blocked squares, less the radius."""
+        hh, ww = self.static.shape
+        cx = np.clip((x / self.h).astype(np.int64), 0, ww - 1)
+        cy = np.clip((y / self.h).astype(np.int64), 0, hh - 1)
+        off = np.hypot(x - (cx + 0.5) * self.h, y - (cy + 0.5) * self.h)
+        inside = (x >= 0) & (y >= 0) & (x < ww * self.h) & (y < hh * self.h)
+        return np.where(inside, self.static[cy, cx] - off, -1.0) - self.radius
+
+    def true_obstacle_gap(self, x, y, t):
+        """Gaps ``(T, N)`` from points ``(T, N)`` at times ``t`` ``(T,)`` to the obstacles
+        present then (their true motion; present from ``appear_at`` - 1 ms, as the verifier)."""
+        gap = np.full(x.shape, np.inf)
+        for o in self.scenario.obstacles:
+            c = np.array([o.position_at(tt) for tt in t])
+            d = np.hypot(x - c[:, 0:1], y - c[:, 1:2]) - o.radius - self.radius
+            gap = np.where((t >= o.appear_at - 1e-3)[:, None], np.minimum(gap, d), gap)
+        return gap
+
+
+def search_world(scenario, *, margin: float = 0.01, cell: float = 0.05, dt: float = DEFAULT_DT,
+                 goal_tolerance: float | None = None) -> SearchWorld:
+    """The :class:`SearchWorld` of a scenario (limits and tolerance as for
+    :func:`solvability`)."""
+    scn = _scenario(scenario)
+    if not margin >= 0:
+        raise ConfigError(f"must be >= 0 m, got {margin!r}", field="margin")
+    _s, h, static, lim, tol = _setting(scn, cell, dt, goal_tolerance)
+    hh, ww = static.shape
+    yc, xc = np.mgrid[0:hh, 0:ww]
+    gx, gy = scn.goal
+    goal_cells = np.hypot((xc + 0.5) * h - gx, (yc + 0.5) * h - gy) <= tol - 1e-3
+    cost = _cost_to_go(static >= scn.robot_radius + margin, goal_cells, h)
+    return SearchWorld(scn, h, static, cost, lim, scn.robot_radius, (gx, gy), tol, dt, margin)
+
+
+def beam_search(world: SearchWorld, state, k0: int, k_end: int, obstacle_gap, *,
+                beam: int = 2000, macro: int = 5, substeps: int = 4, rng=None):
+    """Search control changes from ``state`` ``(x, y, theta, v, omega)`` at control step
+    ``k0`` up to step ``k_end``: every ``macro`` periods each kept state branches into the 9
+    :data:`CHOICES`, held for the ``macro`` periods (clipped to the limits). A branch survives
+    while ``world.static_gap`` and ``obstacle_gap(x, y, t)`` (``(T, N)`` points at times ``(T,)``)
+    keep ``world.margin`` at each period's end and ``substeps`` points along each arc. Of the
+    survivors ``beam`` are kept, one per state bin: half nearest the goal by ``world.cost``, half
+    drawn at random (``rng``).
+
+    Returns ``(status, picks, last_steps)``: ``status`` is ``"goal"`` (a branch reached the
+    goal tolerance), ``"horizon"`` (survivors at ``k_end``; the nearest chosen) or ``"dead"``
+    (none survived: the last survivors' nearest, None when the first branching already died);
+    ``picks`` the choice per macro step from ``state`` to that branch, ``last_steps`` the periods
+    of its last macro step.
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    lim, dt, h = world.limits, world.dt, world.h
+    hh, ww = world.cost.shape
+    gx, gy = world.goal
+    bins = (int(ww * h / BIN_XY) + 1, int(hh * h / BIN_XY) + 1,
+            int(round(2 * math.pi / BIN_HEADING)),
+            int((lim["v_max"] - lim["v_min"]) / BIN_SPEED) + 1)
+    x, y, th, v, w = (np.array([c], float) for c in state)
+    history = []  # per macro step: (parent index, choice) of each kept state
+    ts = np.append(np.arange(1, substeps + 1) / (substeps + 1), 1.0) * dt  # within a period
+    k, last = k0, None
+    while k < k_end:
+        m = min(macro, k_end - k)
+        n = x.size
+        px, py, pth, pv, pw = (np.repeat(a, 9) for a in (x, y, th, v, w))
+        ch = np.tile(np.arange(9), n)
+        acc = CHOICES[ch]
+        alive = np.ones(n * 9, bool)
+        reached_at = np.full(n * 9, -1)
+        for j in range(m):
+            pv = np.clip(pv + acc[:, 0] * lim["a_max"] * dt, lim["v_min"], lim["v_max"])
+            pw = np.clip(pw + acc[:, 1] * lim["alpha_max"] * dt, -lim["omega_max"],
+                         lim["omega_max"])
+            phi = pw[None, :] * ts[:, None]
+            chord = pv[None, :] * ts[:, None] * np.sinc(phi / (2 * np.pi))
+            mid = pth[None, :] + 0.5 * phi
+            ax = px[None, :] + chord * np.cos(mid)
+            ay = py[None, :] + chord * np.sin(mid)
+            gap = np.minimum(world.static_gap(ax, ay), obstacle_gap(ax, ay, (k + j) * dt + ts))
+            alive &= (gap >= world.margin).all(axis=0)
+            px, py, pth = ax[-1], ay[-1], pth + pw * dt
+            at_goal = alive & (reached_at < 0) & (np.hypot(px - gx, py - gy)
+                                                  <= world.tolerance - 1e-3)
+            reached_at[at_goal] = j
+        parents = np.arange(n).repeat(9)
+        win = np.flatnonzero(reached_at >= 0)
+        if win.size:
+            i = int(win[np.argmin(reached_at[win])])
+            return "goal", _picks(history + [(parents, ch)], i), int(reached_at[i]) + 1
+        keep = np.flatnonzero(alive)
+        ex, ey, eth, ev = px[keep], py[keep], pth[keep], pv[keep]
+        c = world.cost[np.clip((ey / h).astype(np.int64), 0, hh - 1),
+                       np.clip((ex / h).astype(np.int64), 0, ww - 1)]
+        key = np.ravel_multi_index(  # the bin; survivors lie inside the map
+            (np.floor(ex / BIN_XY).astype(np.int64), np.floor(ey / BIN_XY).astype(np.int64),
+             np.floor((eth % (2 * np.pi)) / BIN_HEADING).astype(np.int64) % bins[2],
+             np.floor((ev - lim["v_min"]) / BIN_SPEED).astype(np.int64)), bins, mode="clip")
+        order = np.lexsort((c, key))
+        first = np.ones(order.size, bool)
+        first[1:] = key[order[1:]] != key[order[:-1]]
+        uniq = order[first]
+        uniq = uniq[np.isfinite(c[uniq])]
+        if uniq.size == 0:
+            if last is None:
+                return "dead", None, 0
+            return "dead", _picks(history, 0), last
+        uniq = uniq[np.argsort(c[uniq], kind="stable")]
+        if uniq.size > beam:
+            rest = rng.choice(uniq[beam // 2:], beam - beam // 2, replace=False)
+            uniq = np.concatenate([uniq[:beam // 2], rest])
+        sel = keep[uniq]  # nearest first: index 0 is the best of this generation
+        history.append((parents[sel], ch[sel]))
+        x, y, th, v, w = px[sel], py[sel], pth[sel], pv[sel], pw[sel]
+        k += m
+        last = m
+    return "horizon", _picks(history, 0), last
+
+
+def _picks(history, leaf: int) -> list[int]:
+    """The choices from the root to ``leaf`` of the last generation in ``history``."""
+    picks, i = [], leaf
+    for parent, ch in reversed(history):
+        picks.append(int(ch[i]))
+        i = int(parent[i])
+    return picks[::-1]
+
+
+def apply_controls(world: SearchWorld, state, picks, macro: int, last_steps: int, n_max: int):
+    """Rows ``[t offset index, x, y, theta, v, omega]`` of the periods the choices ``picks``
+    drive from ``state``, the search's own arithmetic: ``macro`` periods each (``last_steps``
+    for the last), at most ``n_max`` periods."""
+    lim, dt = world.limits, world.dt
+    x, y, th, v, w = (float(c) for c in state)
+    rows = []
+    for n_macro, c in enumerate(picks):
+        a, b = CHOICES[c]
+        m = last_steps if n_macro == len(picks) - 1 else macro
+        for _ in range(m):
+            if len(rows) >= n_max:
+                return rows
+            v = float(np.clip(v + a * lim["a_max"] * dt, lim["v_min"], lim["v_max"]))
+            w = float(np.clip(w + b * lim["alpha_max"] * dt, -lim["omega_max"],
+                              lim["omega_max"]))
+            phi = w * dt
+            chord = v * dt * float(np.sinc(phi / (2 * np.pi)))
+            mid = th + 0.5 * phi
+            x, y, th = x + chord * math.cos(mid), y + chord * math.sin(mid), th + phi
+            rows.append([x, y, th, v, w])
+    return rows
+
+
 def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: int = 4,
                      margin: float = 0.01, cell: float = 0.05, dt: float = DEFAULT_DT,
                      goal_tolerance: float | None = None, seed: int = 0) -> dict | None:
     """Search for a successful trajectory of the scenario's unicycle robot (its speed, turn rate
     and both acceleration limits; no reversing unless ``v_min < 0``) that knows every
-    obstacle's future: a beam search in space-time.
-
-    Every ``macro`` control periods each kept state branches into 9: the speed and the turn rate
-    each change by ``-1, 0, +1`` times their acceleration limit per period (clipped to the
-    limits). A branch survives when the robot disc keeps ``margin`` (m) from the map (a
-    distance-field lower bound) and from every present obstacle at each period's end and
-    ``substeps`` points along its arc. Of the survivors the ``beam`` states are kept: one per
-    (0.1 m, 0.1 m, 15 deg, 0.05 m/s) bin, half of them those nearest the goal by geodesic
-    cost-to-go, half drawn at random from the rest (seeded), so that waiting and detours stay
-    in the beam.
+    obstacle's future: :func:`beam_search` from the start to the time limit against the
+    obstacles' true motion, with ``margin`` (m) of clearance, bins of (0.1 m, 0.1 m, 15 deg,
+    0.05 m/s) and ``beam`` states (half nearest the goal, half at random, seeded).
 
     Returns a result dict as ``jaxnav simulate --json`` prints it (``trajectory`` rows ``t, x, y,
     theta, v, omega``, ``success``, ``travel_time``, ...) that :func:`jaxnav.verify.verify_episode`
@@ -361,139 +529,27 @@ def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: in
     the last control time within the time limit.
     """
     scn = _scenario(scenario)
-    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0 or not margin >= 0:
-        raise ConfigError(f"beam and macro must be >= 1, substeps and margin >= 0; got beam="
-                          f"{beam!r}, macro={macro!r}, substeps={substeps!r}, margin={margin!r}",
-                          field="beam")
-    _s, h, static, lim, tol = _setting(scn, cell, dt, goal_tolerance)
-    if _start_outcome(scn, tol) is not None:
+    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0:
+        raise ConfigError(f"beam and macro must be >= 1 and substeps >= 0; got beam={beam!r}, "
+                          f"macro={macro!r}, substeps={substeps!r}", field="beam")
+    world = search_world(scn, margin=margin, cell=cell, dt=dt, goal_tolerance=goal_tolerance)
+    if _start_outcome(scn, world.tolerance) is not None:
         return None
-    hh, ww = static.shape
-    r = scn.robot_radius
     n_steps = int(math.floor(scn.time_limit / dt + 1e-6))
-    yc, xc = np.mgrid[0:hh, 0:ww]
-    gx, gy = scn.goal
-    goal_cells = np.hypot((xc + 0.5) * h - gx, (yc + 0.5) * h - gy) <= tol - 1e-3
-    cost = _cost_to_go(static >= r + margin, goal_cells, h)
-    rng = np.random.default_rng(seed)
-
-    def static_gap(x, y):  # a lower bound on the distance to the blocked squares, minus r
-        cx = np.clip((x / h).astype(np.int64), 0, ww - 1)
-        cy = np.clip((y / h).astype(np.int64), 0, hh - 1)
-        off = np.hypot(x - (cx + 0.5) * h, y - (cy + 0.5) * h)
-        inside = (x >= 0) & (y >= 0) & (x < ww * h) & (y < hh * h)
-        return np.where(inside, static[cy, cx] - off, -1.0) - r
-
-    def obstacle_gap(x, y, t):
-        gap = np.full(x.shape, np.inf)
-        for o in scn.obstacles:
-            c = np.array([o.position_at(tt) for tt in np.atleast_1d(t)])
-            d = np.hypot(x - c[:, 0:1], y - c[:, 1:2]) - o.radius - r
-            present = np.atleast_1d(t)[:, None] >= o.appear_at - 1e-3
-            gap = np.where(present, np.minimum(gap, d), gap)
-        return gap
-
-    # beam state: pose (x, y, th), control (v, w); history per macro step: parent, choice
-    x, y, th = (np.array([c], float) for c in scn.start)
-    v, w = np.zeros(1), np.zeros(1)
-    choices = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], float)
-    history = []
-    bins = (int(ww * h / 0.1) + 1, int(hh * h / 0.1) + 1, 24,
-            int((lim["v_max"] - lim["v_min"]) / 0.05) + 1)
-    frac = (np.arange(1, substeps + 1) / (substeps + 1))[:, None]
-    k = 0
-    while k < n_steps:
-        m = min(macro, n_steps - k)
-        n = x.size
-        px, py, pth, pv, pw = (np.repeat(a, 9) for a in (x, y, th, v, w))
-        ch = np.tile(np.arange(9), n)
-        acc = choices[ch]
-        alive = np.ones(n * 9, bool)
-        reached_at = np.full(n * 9, -1)
-        for j in range(m):
-            pv = np.clip(pv + acc[:, 0] * lim["a_max"] * dt, lim["v_min"], lim["v_max"])
-            pw = np.clip(pw + acc[:, 1] * lim["alpha_max"] * dt, -lim["omega_max"],
-                         lim["omega_max"])
-            t0 = (k + j) * dt
-            # the arc at the substeps and the period's end
-            ts = np.concatenate([frac[:, 0], [1.0]])[:, None] * dt  # (S+1, 1)
-            phi = pw[None, :] * ts
-            chord = pv[None, :] * ts * np.sinc(phi / (2 * np.pi))
-            mid = pth[None, :] + 0.5 * phi
-            ax = px[None, :] + chord * np.cos(mid)
-            ay = py[None, :] + chord * np.sin(mid)
-            gap = np.minimum(static_gap(ax, ay), obstacle_gap(ax, ay, t0 + ts[:, 0]))
-            alive &= (gap >= margin).all(axis=0)
-            px, py, pth = ax[-1], ay[-1], pth + pw * dt
-            at_goal = alive & (reached_at < 0) & (np.hypot(px - gx, py - gy) <= tol - 1e-3)
-            reached_at[at_goal] = j
-        win = np.flatnonzero(reached_at >= 0)
-        if win.size:
-            i = int(win[np.argmin(reached_at[win])])
-            history.append((np.arange(n).repeat(9), ch))
-            return _witness_result(scn, history, i, int(reached_at[i]) + 1, choices, lim, dt,
-                                   tol, macro, n_steps)
-        keep = np.flatnonzero(alive)
-        if keep.size == 0:
-            return None
-        ex, ey, eth, ev = px[keep], py[keep], pth[keep], pv[keep]
-        cx = np.clip((ex / h).astype(np.int64), 0, ww - 1)
-        cy = np.clip((ey / h).astype(np.int64), 0, hh - 1)
-        c = cost[cy, cx]
-        key = np.ravel_multi_index(  # the bin; survivors lie inside the map
-            (np.floor(ex / 0.1).astype(np.int64), np.floor(ey / 0.1).astype(np.int64),
-             np.floor((eth % (2 * np.pi)) / math.radians(15)).astype(np.int64) % 24,
-             np.floor((ev - lim["v_min"]) / 0.05).astype(np.int64)), bins, mode="clip")
-        order = np.lexsort((c, key))
-        first = np.ones(order.size, bool)
-        first[1:] = key[order[1:]] != key[order[:-1]]
-        uniq = order[first]
-        uniq = uniq[np.isfinite(c[uniq])]
-        if uniq.size == 0:
-            return None
-        uniq = uniq[np.argsort(c[uniq], kind="stable")]
-        if uniq.size > beam:
-            best = uniq[:beam // 2]
-            rest = rng.choice(uniq[beam // 2:], beam - beam // 2, replace=False)
-            uniq = np.concatenate([best, rest])
-        sel = keep[uniq]
-        history.append((np.arange(n).repeat(9)[sel], ch[sel]))
-        x, y, th, v, w = px[sel], py[sel], pth[sel], pv[sel], pw[sel]
-        k += m
-    return None
-
-
-def _witness_result(scn, history, last, last_steps, choices, lim, dt, tol, macro, n_steps
-                    ) -> dict:
-    """Replay the beam's choices from the start into trajectory rows (the same arithmetic as
-    the search) and wrap them as an episode result."""
-    picks = []
-    i = last
-    for parent, ch in reversed(history):
-        picks.append(int(ch[i]))
-        i = int(parent[i])
-    picks.reverse()
-    x, y, th = scn.start
-    v = w = 0.0
-    rows = [[0.0, x, y, th, 0.0, 0.0]]
-    k = 0
-    for n_macro, c in enumerate(picks):
-        a, b = choices[c]
-        m = last_steps if n_macro == len(picks) - 1 else min(macro, n_steps - k)
-        for _ in range(m):
-            v = float(np.clip(v + a * lim["a_max"] * dt, lim["v_min"], lim["v_max"]))
-            w = float(np.clip(w + b * lim["alpha_max"] * dt, -lim["omega_max"],
-                              lim["omega_max"]))
-            phi = w * dt
-            chord = v * dt * float(np.sinc(phi / (2 * np.pi)))
-            mid = th + 0.5 * phi
-            x, y, th = x + chord * math.cos(mid), y + chord * math.sin(mid), th + phi
-            k += 1
-            rows.append([k * dt, x, y, th, v, w])
+    start = (*scn.start, 0.0, 0.0)
+    status, picks, last = beam_search(world, start, 0, n_steps, world.true_obstacle_gap,
+                                      beam=int(beam), macro=int(macro), substeps=int(substeps),
+                                      rng=np.random.default_rng(seed))
+    if status != "goal":
+        return None
+    rows = [[0.0, *scn.start, 0.0, 0.0]]
+    rows += [[(k + 1) * dt, *r] for k, r in enumerate(
+        apply_controls(world, start, picks, int(macro), last, n_steps))]
     xy = np.array(rows)[:, 1:3]
     return {"scenario": scn.label, "planner": "unicycle-witness", "success": True,
-            "collision": False, "reason": "goal", "goal_tolerance": tol,
-            "travel_time": k * dt, "path_length": float(np.hypot(*np.diff(xy, axis=0).T).sum()),
+            "collision": False, "reason": "goal", "goal_tolerance": world.tolerance,
+            "travel_time": (len(rows) - 1) * dt,
+            "path_length": float(np.hypot(*np.diff(xy, axis=0).T).sum()),
             "min_clearance": None, "trajectory": rows}
 
 

@@ -1,0 +1,163 @@
+"""Experiment: a search-based local planner with the DWA's own knowledge of the obstacles.
+
+The unicycle witnesses (``jaxnav.reproduce.solvability``) show that every generated navigation
+scenario can be solved by the paper's robot when the obstacles' future is known. This script
+asks the next question: with only what the DWA knows -- obstacles within the 5 m sensor range,
+predicted at their momentary velocity -- does searching over control sequences (the witnesses'
+beam search, receding horizon) do better than the DWA's single constant-control rollouts?
+
+Every ``macro`` periods the robot runs :func:`~jaxnav.reproduce.solvability.beam_search` over
+``--horizon`` seconds against the predicted obstacles (grown by ``--obstacle-margin`` plus
+``--growth`` x the prediction time), and drives the first choice of the best branch (nearest the
+goal by geodesic cost-to-go among those that reach the horizon or the goal; if none survive,
+the longest-lived). Collisions and the goal are judged by the true motion at every control time
+(the simulator's rules, exact static distance); successes are rechecked by ``jaxnav verify``.
+Not part of the library: a CPU NumPy loop, about 2-5 s per episode.
+
+    python scripts/search_planner_check.py "out/navigation/scenarios/*.json" --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import json
+import math
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+
+def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_margin: float,
+                growth: float, sensor_range: float, v_cap: float, oracle: bool = False,
+                seed: int = 0) -> dict:
+    from jaxnav.reproduce.solvability import apply_controls, beam_search, search_world
+    from jaxnav.sim.clearance import static_distance_numpy
+    from jaxnav.sim.scenario import load_scenario
+    from jaxnav.verify import verify_episode
+
+    scn = load_scenario(path)
+    world = search_world(scn)
+    if v_cap > 0:  # the search plans at most this fast (the robot's own limit stays)
+        world = dataclasses.replace(world, limits={**world.limits,
+                                                   "v_max": min(v_cap, world.limits["v_max"])})
+    dt, r = world.dt, world.radius
+    n_steps = int(math.ceil(scn.time_limit / dt - 1e-6))
+    h_steps = int(round(horizon_s / dt))
+    rng = np.random.default_rng(seed)
+    state = (*scn.start, 0.0, 0.0)
+    rows = [[0.0, *state]]
+    k, reason = 0, "timeout"
+    eps = 1e-4
+
+    def velocity(o, t):  # the analytic derivative of the motion law (the DWA's sensing)
+        return (o.position_at(t + eps) - o.position_at(t - eps)) / (2 * eps)
+
+    while k < n_steps:
+        t = k * dt
+        xy = np.array(state[:2])
+        sensed = []
+        for o in scn.obstacles:
+            if t >= o.appear_at:
+                c = o.position_at(t)
+                if np.hypot(*(c - xy)) - o.radius <= sensor_range:
+                    sensed.append((c, velocity(o, t), o.radius))
+
+        def predicted_gap(ax, ay, tt, t=t, sensed=sensed):
+            gap = np.full(ax.shape, np.inf)
+            for c, v, rad in sensed:
+                lead = (tt - t)[:, None]
+                d = np.hypot(ax - (c[0] + v[0] * lead), ay - (c[1] + v[1] * lead))
+                gap = np.minimum(gap, d - rad - r - obstacle_margin - growth * lead)
+            return gap
+
+        if oracle:  # every obstacle's true future, sensed or not (an upper bound)
+            predicted_gap = world.true_obstacle_gap
+        status, picks, last = beam_search(world, state, k, min(k + h_steps, n_steps),
+                                          predicted_gap, beam=beam, macro=macro, rng=rng)
+        if not picks:  # nothing survives even one step: the choice that keeps the most room
+            picks, last = [_evasive(world, state, k, macro, predicted_gap)], macro
+        first = apply_controls(world, state, picks[:1], macro,
+                               last if len(picks) == 1 else macro, n_steps - k)
+        for x, y, th, v, w in first:
+            k += 1
+            tk = k * dt
+            state = (x, y, th, v, w)
+            rows.append([tk, *state])
+            p = np.array([x, y])
+            gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, p) - r
+            for o in scn.obstacles:
+                if tk >= o.appear_at:
+                    gap = min(gap, float(np.hypot(*(p - o.position_at(tk)))) - o.radius - r)
+            if gap < 0:
+                reason = "collision"
+                break
+            if math.hypot(x - scn.goal[0], y - scn.goal[1]) <= world.tolerance:
+                reason = "goal"
+                break
+        if reason != "timeout":
+            break
+    result = {"scenario": scn.label, "success": reason == "goal",
+              "collision": reason == "collision", "reason": reason,
+              "goal_tolerance": world.tolerance, "travel_time": k * dt, "trajectory": rows}
+    if reason == "goal":
+        result["verified"] = verify_episode(path, result).ok
+    return result
+
+
+def _evasive(world, state, k, macro, predicted_gap) -> int:
+    """Of the 9 choices held for ``macro`` periods, the one whose smallest gap (map and
+    predicted obstacles) along the way is largest."""
+    from jaxnav.reproduce.solvability import CHOICES, apply_controls
+    best, pick = -np.inf, 3
+    for c in range(len(CHOICES)):
+        rows = apply_controls(world, state, [c], macro, macro, macro)
+        xy = np.array(rows)[:, :2]
+        tt = (k + 1 + np.arange(len(rows))) * world.dt
+        gap = np.minimum(world.static_gap(xy[:, 0], xy[:, 1]),
+                         predicted_gap(xy[:, 0:1], xy[:, 1:2], tt)[:, 0]).min()
+        if gap > best:
+            best, pick = gap, c
+    return pick
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenarios", nargs="+")
+    ap.add_argument("--horizon", type=float, default=4.0, help="s (default 4)")
+    ap.add_argument("--beam", type=int, default=100)
+    ap.add_argument("--macro", type=int, default=5, help="periods per choice (default 5)")
+    ap.add_argument("--obstacle-margin", type=float, default=0.1, help="m (default 0.1)")
+    ap.add_argument("--growth", type=float, default=0.1, help="m/s of prediction (default 0.1)")
+    ap.add_argument("--sensor-range", type=float, default=5.0)
+    ap.add_argument("--v-cap", type=float, default=0.0, help="m/s the search plans at most "
+                    "(default 0: the robot's v_max)")
+    ap.add_argument("--oracle", action="store_true",
+                    help="plan with every obstacle's true future instead (an upper bound)")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", help="write the results (JSON lines) here")
+    a = ap.parse_args(argv)
+    files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
+    t0 = time.perf_counter()
+    args = (a.horizon, a.beam, a.macro, a.obstacle_margin, a.growth, a.sensor_range, a.v_cap,
+            a.oracle)
+    with ProcessPoolExecutor(a.workers) as pool:
+        results = list(pool.map(run_episode, files, *([x] * len(files) for x in args)))
+    n = len(results)
+    c = Counter(r["reason"] for r in results)
+    print(json.dumps({"episodes": n, **{k: c[k] / n for k in ("goal", "collision", "timeout")},
+                      "verified_successes": sum(r.get("verified", False) for r in results),
+                      "settings": vars(a) | {"scenarios": len(files)},
+                      "wall_s": round(time.perf_counter() - t0, 1)}))
+    if a.out:
+        with open(a.out, "w") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in results)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
