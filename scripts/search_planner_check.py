@@ -34,7 +34,7 @@ import numpy as np
 
 def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_margin: float,
                 growth: float, sensor_range: float, v_cap: float, oracle: bool = False,
-                seed: int = 0) -> dict:
+                mean_s: float = 0.0, seed: int = 0) -> dict:
     from jaxnav.reproduce.solvability import apply_controls, beam_search, search_world
     from jaxnav.sim.clearance import static_distance_numpy
     from jaxnav.sim.scenario import load_scenario
@@ -66,6 +66,10 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
                 c = o.position_at(t)
                 if np.hypot(*(c - xy)) - o.radius <= sensor_range:
                     sensed.append((c, velocity(o, t), o.radius))
+                    if mean_s > 0:  # a second hypothesis: the mean velocity seen over mean_s
+                        back = max(o.appear_at, t - mean_s)
+                        if t - back > 0.5:
+                            sensed.append((c, (c - o.position_at(back)) / (t - back), o.radius))
 
         def predicted_gap(ax, ay, tt, t=t, sensed=sensed):
             gap = np.full(ax.shape, np.inf)
@@ -138,13 +142,16 @@ def main(argv=None) -> int:
                     "(default 0: the robot's v_max)")
     ap.add_argument("--oracle", action="store_true",
                     help="plan with every obstacle's true future instead (an upper bound)")
+    ap.add_argument("--mean-velocity", type=float, default=0.0, metavar="S",
+                    help="also avoid each obstacle as predicted at its mean velocity over the "
+                         "last S seconds it was present (default 0: off)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", help="write the results (JSON lines) here")
     a = ap.parse_args(argv)
     files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
     t0 = time.perf_counter()
     args = (a.horizon, a.beam, a.macro, a.obstacle_margin, a.growth, a.sensor_range, a.v_cap,
-            a.oracle)
+            a.oracle, a.mean_velocity)
     with ProcessPoolExecutor(a.workers) as pool:
         results = list(pool.map(run_episode, files, *([x] * len(files) for x in args)))
     n = len(results)
