@@ -33,7 +33,7 @@ import numpy as np
 
 
 def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_margin: float,
-                growth: float, sensor_range: float, v_cap: float, oracle: bool = False,
+                growth: float, sensor_range: float, v_cap: float, oracle: str = "",
                 mean_s: float = 0.0, seed: int = 0) -> dict:
     from jaxnav.reproduce.solvability import apply_controls, beam_search, search_world
     from jaxnav.sim.clearance import static_distance_numpy
@@ -79,8 +79,19 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
                 gap = np.minimum(gap, d - rad - r - obstacle_margin - growth * lead)
             return gap
 
-        if oracle:  # every obstacle's true future, sensed or not (an upper bound)
+        if oracle == "all":  # every obstacle's true future, sensed or not (an upper bound)
             predicted_gap = world.true_obstacle_gap
+        elif oracle == "sensed":  # the true future of what is in sensor range now
+
+            def predicted_gap(ax, ay, tt, t=t, xy=xy):
+                gap = np.full(ax.shape, np.inf)
+                for o in scn.obstacles:
+                    if t >= o.appear_at and np.hypot(*(o.position_at(t) - xy)) - o.radius \
+                            <= sensor_range:
+                        c = np.array([o.position_at(x) for x in tt])
+                        d = np.hypot(ax - c[:, 0:1], ay - c[:, 1:2]) - o.radius - r
+                        gap = np.minimum(gap, d - obstacle_margin)
+                return gap
         status, picks, last = beam_search(world, state, k, min(k + h_steps, n_steps),
                                           predicted_gap, beam=beam, macro=macro, rng=rng)
         if not picks:  # nothing survives even one step: the choice that keeps the most room
@@ -140,8 +151,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sensor-range", type=float, default=5.0)
     ap.add_argument("--v-cap", type=float, default=0.0, help="m/s the search plans at most "
                     "(default 0: the robot's v_max)")
-    ap.add_argument("--oracle", action="store_true",
-                    help="plan with every obstacle's true future instead (an upper bound)")
+    ap.add_argument("--oracle", choices=("all", "sensed"), default="",
+                    help="plan with the true future of every obstacle (all) or of those in "
+                         "sensor range now (sensed) instead of the prediction: upper bounds")
     ap.add_argument("--mean-velocity", type=float, default=0.0, metavar="S",
                     help="also avoid each obstacle as predicted at its mean velocity over the "
                          "last S seconds it was present (default 0: off)")
