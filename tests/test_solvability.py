@@ -16,6 +16,7 @@ from jaxnav.reproduce.solvability import (
     _propagate,
     half_widths,
     main,
+    motion_arrays,
     solvability,
     solvability_table,
     summarise,
@@ -67,14 +68,9 @@ def _reference(free, reach, n_steps, structure, h, dt, obstacles, goal):
 
 
 def _arrays(obstacles):
-    p0 = np.array([o.position for o, _ in obstacles], float).reshape(-1, 2)
-    v = np.array([o.velocity for o, _ in obstacles], float).reshape(-1, 2)
-    amp = np.array([o.amplitude for o, _ in obstacles], float)
-    period = np.array([o.period for o, _ in obstacles], float)
-    sp = np.hypot(v[:, 0], v[:, 1])
-    normal = np.stack([-v[:, 1], v[:, 0]], 1) / np.where(sp > 0, sp, 1)[:, None]
+    """The kernel's obstacle arguments for (spec, needed centre distance) pairs."""
+    p0, v, amp, period, normal, _radii, appear = motion_arrays([o for o, _ in obstacles])
     need2 = np.array([n * n for _, n in obstacles], float)
-    appear = np.array([o.appear_at for o, _ in obstacles], float)
     return p0, v, amp, period, normal, need2, appear
 
 
@@ -215,10 +211,14 @@ def _failed_navigation(tmp_path):
 
 
 def test_navigation_witnesses_are_written_and_verified(tmp_path):
+    import json
+
     from jaxnav.reproduce.navigation import _witnesses
     from jaxnav.verify import verify_results
     f = _failed_navigation(tmp_path)
-    solv = _witnesses(tmp_path, [f], ("improved", "rrt-dwa"), lambda msg: None)
+    failed = [json.loads(line) for line in
+              (tmp_path / "results" / "improved.jsonl").read_text().splitlines()]
+    solv = _witnesses(tmp_path, [f], "improved", failed, lambda msg: None)
     assert solv["failures"] == solv["witnessed"] == 1 and not solv["not_found"]
     assert solv["by_reason"]["collision"] == 1
     path = tmp_path / "results" / "witness.jsonl"

@@ -68,6 +68,8 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
     for planner in planners:
         t0 = time.perf_counter()
         results = simulate([str(f) for f in files], planner=planner, keep_trajectory=True)
+        if planner == planners[0]:
+            first_results = results
         wall = time.perf_counter() - t0
         path = out / "results" / f"{planner}.jsonl"
         with open(path, "w") as fh:
@@ -100,7 +102,7 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
             f"{ok_success}/{counts['goal']} successes confirmed, {len(check.problems)} problems")
         for p in check.problems[:5]:
             log(f"  verify: {p}")
-    solv = _witnesses(out, files, planners, log)
+    solv = _witnesses(out, files, planners[0], first_results, log)
     present = {}
     for lab in labels:
         for m in set(lab):
@@ -116,17 +118,15 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
             "files": ["navigation.csv", "navigation.md", "navigation.json"]}
 
 
-def _witnesses(out: Path, files, planners, log) -> dict | None:
-    """For every scenario the first planner failed, a verified trajectory of the same unicycle
-    robot that knows the obstacles' future (:func:`jaxnav.reproduce.solvability.unicycle_witness`),
-    written to ``results/witness.jsonl``: which failures the scenarios themselves forced."""
+def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
+    """For every scenario ``planner`` failed (its ``results``, in the order of ``files``), a
+    verified trajectory of the same unicycle robot that knows the obstacles' future
+    (:func:`jaxnav.reproduce.solvability.unicycle_witness`), written to
+    ``results/witness.jsonl``: which failures the scenarios themselves forced."""
     from jaxnav.reproduce.solvability import unicycle_witness
     from jaxnav.verify import verify_episode
 
-    planner = planners[0]
-    lines = (out / "results" / f"{planner}.jsonl").read_text().splitlines()
-    failed = [(f, json.loads(line)) for f, line in zip(files, lines)]
-    failed = [(f, r) for f, r in failed if not r["success"]]
+    failed = [(f, r) for f, r in zip(files, results) if not r["success"]]
     t0 = time.perf_counter()
     found, missing, rejected = [], [], []
     for f, r in failed:

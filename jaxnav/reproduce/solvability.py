@@ -179,6 +179,23 @@ def _propagate(free, reach, k0, n_steps, widths, h, dt, p0, v, amp, period, norm
     return TIMEOUT, n_steps
 
 
+def motion_arrays(specs) -> tuple[np.ndarray, ...]:
+    """The motion laws of obstacle specs as the float64 arrays :func:`_propagate` takes:
+    ``p0`` (K, 2), ``v`` (K, 2; zero for static), ``amplitude`` (K,), ``period`` (K,), unit
+    ``normal`` (K, 2; zero where ``v`` is), ``radius`` (K,), ``appear_at`` (K,)."""
+    p0 = np.array([o.position for o in specs], np.float64).reshape(-1, 2)
+    vel = np.array([o.velocity if o.kind != "static" else (0.0, 0.0) for o in specs],
+                   np.float64).reshape(-1, 2)
+    amp = np.array([o.amplitude if o.kind == "sinusoidal" else 0.0 for o in specs], np.float64)
+    period = np.array([o.period if o.kind == "sinusoidal" else 1.0 for o in specs], np.float64)
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    normal = np.where(speed[:, None] > 0, np.stack([-vel[:, 1], vel[:, 0]], 1)
+                      / np.where(speed > 0, speed, 1.0)[:, None], 0.0).reshape(-1, 2)
+    radii = np.array([o.radius for o in specs], np.float64)
+    appear = np.array([o.appear_at for o in specs], np.float64)
+    return p0, vel, amp, period, normal, radii, appear
+
+
 def _scenario(item):
     from jaxnav.sim.scenario import Scenario, load_scenario
     return item if isinstance(item, Scenario) else load_scenario(item)
@@ -247,16 +264,7 @@ def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT,
         return Solvability(scenario=scn.label, optimistic=first, optimistic_goal_time=t,
                            lattice=first, lattice_goal_time=t, cell=h)
     obs = scn.obstacles
-    p0 = np.array([o.position for o in obs], np.float64).reshape(-1, 2)
-    vel = np.array([o.velocity if o.kind != "static" else (0.0, 0.0) for o in obs],
-                   np.float64).reshape(-1, 2)
-    amp = np.array([o.amplitude if o.kind == "sinusoidal" else 0.0 for o in obs], np.float64)
-    period = np.array([o.period if o.kind == "sinusoidal" else 1.0 for o in obs], np.float64)
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    normal = np.where(speed[:, None] > 0, np.stack([-vel[:, 1], vel[:, 0]], 1)
-                      / np.where(speed > 0, speed, 1.0)[:, None], 0.0).reshape(-1, 2)
-    radii = np.array([o.radius for o in obs], np.float64)
-    appear = np.array([o.appear_at for o in obs], np.float64)
+    p0, vel, amp, period, normal, radii, appear = motion_arrays(obs)
     xc = (np.arange(ww) + 0.5) * h
     yc = (np.arange(hh) + 0.5) * h
     gx, gy = scn.goal
@@ -330,12 +338,12 @@ def _cost_to_go(free, goal, h):
 
 
 def _robot_limits(scn) -> dict:
+    """The scenario robot's speed, turn-rate and acceleration limits (``DWAConfig()`` with its
+    ``robot`` overrides)."""
     from jaxnav.dwa.types import DWAConfig
-    c = DWAConfig()
-    lim = dict(v_max=c.v_max, v_min=c.v_min, omega_max=c.omega_max, a_max=c.a_max,
-               alpha_max=c.alpha_max)
-    lim.update({k: float(v) for k, v in scn.robot.items() if k in lim})
-    return lim
+    from jaxnav.sim.episode import robot_config
+    c = robot_config(DWAConfig(), scn.robot)
+    return {k: getattr(c, k) for k in ("v_max", "v_min", "omega_max", "a_max", "alpha_max")}
 
 
 #: The beam's state bins: x and y (m), heading (rad), speed (m/s).
