@@ -35,8 +35,7 @@ import numpy as np
 def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_margin: float,
                 growth: float, sensor_range: float, v_cap: float, oracle: str = "",
                 mean_s: float = 0.0, seed: int = 0) -> dict:
-    from jaxnav.reproduce.solvability import apply_controls, beam_search, search_world
-    from jaxnav.sim.clearance import static_distance_numpy
+    from jaxnav.reproduce.solvability import apply_controls, beam_search, disc_gap, search_world
     from jaxnav.sim.scenario import load_scenario
     from jaxnav.verify import verify_episode
 
@@ -103,12 +102,7 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
             tk = k * dt
             state = (x, y, th, v, w)
             rows.append([tk, *state])
-            p = np.array([x, y])
-            gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, p) - r
-            for o in scn.obstacles:
-                if tk >= o.appear_at:
-                    gap = min(gap, float(np.hypot(*(p - o.position_at(tk)))) - o.radius - r)
-            if gap < 0:
+            if disc_gap(scn, (x, y), tk) < 0:
                 reason = "collision"
                 break
             if math.hypot(x - scn.goal[0], y - scn.goal[1]) <= world.tolerance:

@@ -224,18 +224,25 @@ def _setting(scn, cell, dt, goal_tolerance):
     return s, grid.resolution / s, grid.subdivided_distance_field(s), _robot_limits(scn), tol
 
 
+def disc_gap(scn, xy, t: float) -> float:
+    """The exact gap (m) between the robot disc at ``xy`` and the map (blocked squares, the
+    outside) or the obstacles present at time ``t``: negative is a collision."""
+    from jaxnav.sim.clearance import static_distance_numpy
+    xy = np.asarray(xy, float)
+    r = scn.robot_radius
+    gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy) - r
+    for o in scn.obstacles:
+        if t >= o.appear_at:
+            gap = min(gap, float(np.hypot(*(xy - o.position_at(t)))) - o.radius - r)
+    return gap
+
+
 def _start_outcome(scn, tol) -> str | None:
     """``collision`` when the start pose overlaps the map or an obstacle present at t = 0, and
     ``goal`` when it is within the tolerance, as the simulator's first state decides; else
     None."""
-    from jaxnav.sim.clearance import static_distance_numpy
-    xy = np.asarray(scn.start[:2], float)
-    r = scn.robot_radius
-    gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy) - r
-    for o in scn.obstacles:
-        if o.appear_at <= 0.0:
-            gap = min(gap, float(np.hypot(*(xy - o.position_at(0.0)))) - o.radius - r)
-    if gap < 0:
+    xy = scn.start[:2]
+    if disc_gap(scn, xy, 0.0) < 0:
         return "collision"
     if math.hypot(xy[0] - scn.goal[0], xy[1] - scn.goal[1]) <= tol:
         return "goal"
