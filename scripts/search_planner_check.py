@@ -10,8 +10,12 @@ Every ``macro`` periods the robot runs :func:`~jaxnav.reproduce.solvability.beam
 ``--horizon`` seconds against the predicted obstacles (grown by ``--obstacle-margin`` plus
 ``--growth`` x the prediction time), and drives the first choice of the best branch (nearest the
 goal by geodesic cost-to-go among those that reach the horizon or the goal; if none survive,
-the longest-lived). Collisions and the goal are judged by the true motion at every control time
-(the simulator's rules, exact static distance); successes are rechecked by ``jaxnav verify``.
+the longest-lived). ``--predict fit`` replaces the momentary velocity by a motion law fitted
+to each sensed obstacle's track (:func:`fit_motion`: straight, or straight plus a sinusoidal
+sway); ``--sensor-noise`` gives the tracks Gaussian errors (the simulator senses exactly, and an
+exact track identifies a weave from half a second of it). Collisions and the goal are judged
+by the true motion at every control time (the simulator's rules, exact static distance);
+successes are rechecked by ``jaxnav verify``.
 Not part of the library: a CPU NumPy loop, about 2-5 s per episode.
 
     python scripts/search_planner_check.py "out/navigation/scenarios/*.json" --workers 2
@@ -34,7 +38,8 @@ import numpy as np
 
 def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_margin: float,
                 growth: float, sensor_range: float, v_cap: float, oracle: str = "",
-                mean_s: float = 0.0, seed: int = 0) -> dict:
+                mean_s: float = 0.0, predict: str = "momentary", noise: tuple = (0.0, 0.0),
+                seed: int = 0) -> dict:
     from jaxnav.reproduce.solvability import apply_controls, beam_search, disc_gap, search_world
     from jaxnav.sim.scenario import load_scenario
     from jaxnav.verify import verify_episode
@@ -56,15 +61,37 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
     def velocity(o, t):  # the analytic derivative of the motion law (the DWA's sensing)
         return (o.position_at(t + eps) - o.position_at(t - eps)) / (2 * eps)
 
+    noise_rng = np.random.default_rng([seed, 1])
+    seen = [[] for _ in scn.obstacles]  # per obstacle: (t, x, y, vx, vy) at each period in range
+
+    def sense(t, xy):
+        for i, o in enumerate(scn.obstacles):
+            if t >= o.appear_at:
+                c = o.position_at(t)
+                if np.hypot(*(c - xy)) - o.radius <= sensor_range:
+                    u = velocity(o, t)
+                    if noise[0] > 0 or noise[1] > 0:  # the tracker's errors (default: exact)
+                        c = c + noise_rng.normal(0.0, noise[0], 2)
+                        u = u + noise_rng.normal(0.0, noise[1], 2)
+                    seen[i].append((t, *c, *u))
+
+    sense(0.0, np.array(state[:2]))
+
     while k < n_steps:
         t = k * dt
         xy = np.array(state[:2])
         sensed = []
-        for o in scn.obstacles:
+        for i, o in enumerate(scn.obstacles):
             if t >= o.appear_at:
                 c = o.position_at(t)
                 if np.hypot(*(c - xy)) - o.radius <= sensor_range:
-                    sensed.append((c, velocity(o, t), o.radius))
+                    if predict == "fit":
+                        sensed.append((fit_motion(np.array(seen[i]), t, noise=noise), None,
+                                       o.radius))
+                        continue
+                    last = np.array(seen[i][-1])  # sensed at this period (with its noise)
+                    c = last[1:3]
+                    sensed.append((c, last[3:5], o.radius))
                     if mean_s > 0:  # a second hypothesis: the mean velocity seen over mean_s
                         back = max(o.appear_at, t - mean_s)
                         if t - back > 0.5:
@@ -74,7 +101,11 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
             gap = np.full(ax.shape, np.inf)
             for c, v, rad in sensed:
                 lead = (tt - t)[:, None]
-                d = np.hypot(ax - (c[0] + v[0] * lead), ay - (c[1] + v[1] * lead))
+                if v is None:  # a fitted motion law: c(tt) -> positions (T, 2)
+                    q = c(tt)
+                    d = np.hypot(ax - q[:, 0:1], ay - q[:, 1:2])
+                else:
+                    d = np.hypot(ax - (c[0] + v[0] * lead), ay - (c[1] + v[1] * lead))
                 gap = np.minimum(gap, d - rad - r - obstacle_margin - growth * lead)
             return gap
 
@@ -102,6 +133,7 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
             tk = k * dt
             state = (x, y, th, v, w)
             rows.append([tk, *state])
+            sense(tk, np.array((x, y)))
             if disc_gap(scn, (x, y), tk) < 0:
                 reason = "collision"
                 break
@@ -116,6 +148,70 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
     if reason == "goal":
         result["verified"] = verify_episode(path, result).ok
     return result
+
+
+#: Candidate weave periods (s) for :func:`fit_motion`: log-spaced, then refined.
+PERIODS = np.geomspace(2.0, 40.0, 60)
+
+
+def _fit_at(omega, tc, pos, vel, w_vel):
+    """Least-squares fit of ``c + v t + a sin(omega t) + b cos(omega t)`` (per coordinate)
+    to positions and velocities; returns (coefficients (4, 2), residual)."""
+    s, c = np.sin(omega * tc), np.cos(omega * tc)
+    one, zero = np.ones_like(tc), np.zeros_like(tc)
+    a = np.concatenate([np.stack([one, tc, s, c], 1),
+                        w_vel * np.stack([zero, one, omega * c, -omega * s], 1)])
+    y = np.concatenate([pos, w_vel * vel])
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    return coef, float(((a @ coef - y) ** 2).sum())
+
+
+def fit_motion(hist: np.ndarray, t_now: float, min_span: float = 0.5, max_amp: float = 1.5,
+               noise: tuple = (0.0, 0.0)):
+    """A motion law fitted to an obstacle's sensed track ``hist`` (rows t, x, y, vx, vy):
+    constant velocity, or constant velocity plus a sinusoidal sway of one period (the
+    paper's linear and sinusoidal obstacles); the momentary velocity when the track is
+    shorter than ``min_span`` seconds or the sway fitted is implausible (> ``max_amp`` m).
+    ``noise`` (m, m/s): the track's error standard deviations; with errors the sway is kept
+    only where it explains the track significantly better than a straight line (residual
+    drop > 25 position variances, the 4 extra coefficients at p < 1e-4).
+    Returns ``f(tt) -> (len(tt), 2)`` positions."""
+    w_vel = noise[0] / noise[1] if noise[0] > 0 and noise[1] > 0 else 1.0
+    t0 = hist[-1, 0]
+    tc = hist[:, 0] - t0
+    pos, vel = hist[:, 1:3], hist[:, 3:5]
+    p_now, v_now = pos[-1], vel[-1]
+
+    def linear(tt):
+        return p_now + np.outer(np.asarray(tt) - t0, v_now)
+
+    if tc[0] > -min_span or len(hist) < 6:
+        return linear
+    _, lin_res = _fit_at(0.0, tc, pos, vel, w_vel)  # sin/cos columns: 0 and 1
+    res = [(_fit_at(2 * np.pi / p, tc, pos, vel, w_vel)[1], p) for p in PERIODS]
+    k = int(np.argmin([r for r, _ in res]))
+    lo, hi = PERIODS[max(k - 1, 0)], PERIODS[min(k + 1, len(PERIODS) - 1)]
+    for _ in range(30):  # golden-section refinement of the period
+        m1, m2 = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
+        if _fit_at(2 * np.pi / m1, tc, pos, vel, w_vel)[1] < \
+                _fit_at(2 * np.pi / m2, tc, pos, vel, w_vel)[1]:
+            hi = m2
+        else:
+            lo = m1
+    omega = 2 * np.pi / (0.5 * (lo + hi))
+    coef, r = _fit_at(omega, tc, pos, vel, w_vel)
+    amp = float(np.hypot(coef[2], coef[3]).max())
+    scale = len(hist) * 1e-8
+    significant = lin_res - r > 25.0 * noise[0] ** 2 if noise[0] > 0 else r <= 0.5 * lin_res
+    if lin_res <= scale or not significant or amp > max_amp:
+        return linear  # straight (or no better explained by a sway)
+
+    def sway(tt):
+        u = np.asarray(tt) - t0
+        f = np.stack([np.ones_like(u), u, np.sin(omega * u), np.cos(omega * u)], 1)
+        return f @ coef
+
+    return sway
 
 
 def _evasive(world, state, k, macro, predicted_gap) -> int:
@@ -151,13 +247,21 @@ def main(argv=None) -> int:
     ap.add_argument("--mean-velocity", type=float, default=0.0, metavar="S",
                     help="also avoid each obstacle as predicted at its mean velocity over the "
                          "last S seconds it was present (default 0: off)")
+    ap.add_argument("--predict", choices=("momentary", "fit"), default="momentary",
+                    help="sensed obstacles predicted at their momentary velocity, or by a "
+                         "motion law (straight, or straight plus a sinusoidal sway) fitted to "
+                         "their track since they came in range (default momentary)")
+    ap.add_argument("--sensor-noise", type=float, nargs=2, default=(0.0, 0.0),
+                    metavar=("POS", "VEL"), help="standard deviation (m, m/s) of Gaussian "
+                    "errors on each sensed position and velocity (default 0 0: exact, as the "
+                    "simulator senses)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", help="write the results (JSON lines) here")
     a = ap.parse_args(argv)
     files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
     t0 = time.perf_counter()
     args = (a.horizon, a.beam, a.macro, a.obstacle_margin, a.growth, a.sensor_range, a.v_cap,
-            a.oracle, a.mean_velocity)
+            a.oracle, a.mean_velocity, a.predict, tuple(a.sensor_noise))
     with ProcessPoolExecutor(a.workers) as pool:
         results = list(pool.map(run_episode, files, *([x] * len(files) for x in args)))
     n = len(results)
