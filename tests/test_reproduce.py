@@ -199,6 +199,13 @@ def test_navigation_table_is_verified_and_seeded(runs):
     wa, wb = (d / "navigation" / "results" / "witness.jsonl" for d in (a, b))
     assert wa.read_text() == wb.read_text()
     assert len(wa.read_text().splitlines()) == solv["witnessed"]
+    # and each of its collisions from the first sighting of what hit it
+    assert solv["collisions"] == round(float(rows[0]["collision_rate"]) * 2)
+    assert solv["escape_at_sighting"] + len(solv["no_escape_at_sighting"]) + len(
+        solv["map_or_unsighted"]) == solv["collisions"]
+    sa, sb = (d / "navigation" / "results" / "sightings.jsonl" for d in (a, b))
+    assert sa.read_text() == sb.read_text()
+    assert len(sa.read_text().splitlines()) == solv["collisions"]
 
 
 @pytest.mark.slow

@@ -282,3 +282,38 @@ def test_unicycle_witness_is_a_verified_success(tmp_path):
     # the same corridor with a head-on obstacle has no solution: none is found
     head_on = ObstacleSpec("linear", (11.0, 0.75), (-0.5, 0.0), 0.3)
     assert unicycle_witness(_corridor(head_on), beam=300) is None
+
+
+def _straight_run(t_end, v=1.0, y=1.5, x0=1.0):
+    """A robot driving along y at a constant ``v`` from ``x0``, rows every 0.1 s to ``t_end``."""
+    ts = np.arange(0.0, t_end + 1e-9, 0.1)
+    return [[t, x0 + v * t, y, 0.0, v, 0.0] for t in ts]
+
+
+def test_sighting_escape_tells_an_ambush_from_a_collision_the_robot_could_avoid():
+    from jaxnav.reproduce.solvability import sighting_escape
+    g = _room(80, 12)  # 20 x 3 m, open
+    # it appears 1 m ahead of a robot at 1 m/s (0.4 m between the discs): 2.5 m to stop, and
+    # 20 deg/s of turn does not clear 0.6 m in the 0.4 s left -- no escape can exist
+    ambush = ObstacleSpec("static", (6.0, 1.5), radius=0.3, appear_at=4.0)
+    # the same obstacle there from the start: sensed 4.7 m away, room to brake or swerve
+    early = ObstacleSpec("static", (6.0, 1.5), radius=0.3, appear_at=0.0)
+    rows = _straight_run(4.5)  # the robot's disc overlaps the obstacle's at t = 4.5
+    result = {"collision": True, "trajectory": rows}
+    for spec, escape, sighted in ((ambush, False, 4.0), (early, True, 0.0)):
+        scn = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(19.0, 1.5), obstacles=(spec,),
+                       time_limit=40.0, goal_tolerance=0.3)
+        got = sighting_escape(scn, result, beam=300)
+        assert got["obstacle"] == 0 and got["escape"] is escape, got
+        assert got["sighted_at"] == pytest.approx(sighted) and got["speed_at_sighting"] == 1.0
+        assert got["hit_at"] == pytest.approx(4.5)
+        assert sighting_escape(scn, {"collision": False, "trajectory": rows}) is None
+    # with a 0.75 m sensor range the early obstacle is first seen when the ambush appears
+    late = sighting_escape(scn, result, sensor_range=0.75, beam=300)
+    assert late["sighted_at"] == pytest.approx(4.0) and late["escape"] is False
+    # a robot that drives into the wall hit the map, not the obstacle far behind it
+    wall = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(19.0, 1.5),
+                    obstacles=(ObstacleSpec("static", (2.0, 0.5), radius=0.3),),
+                    time_limit=40.0, goal_tolerance=0.3)
+    hit = sighting_escape(wall, {"collision": True, "trajectory": _straight_run(18.9)}, beam=50)
+    assert hit["obstacle"] is None and hit["escape"] is None

@@ -123,7 +123,7 @@ def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
     verified trajectory of the same unicycle robot that knows the obstacles' future
     (:func:`jaxnav.reproduce.solvability.unicycle_witness`), written to
     ``results/witness.jsonl``: which failures the scenarios themselves forced."""
-    from jaxnav.reproduce.solvability import unicycle_witness
+    from jaxnav.reproduce.solvability import sighting_escape, unicycle_witness
     from jaxnav.verify import verify_episode
 
     failed = [(f, r) for f, r in zip(files, results) if not r["success"]]
@@ -142,9 +142,22 @@ def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
     log(f"witnesses: {len(found)} of the {len(failed)} {planner} failures solved by the same "
         f"robot knowing the obstacles' future, verified ({time.perf_counter() - t0:.1f} s)"
         + (f"; {len(rejected)} found but rejected by the verifier" if rejected else ""))
+    # Each collision from the moment the robot first sensed what hit it: did it still have an
+    # escape then (knowing the future)? None found = decided by the obstacle's appearance.
+    t0 = time.perf_counter()
+    sightings = [s for s in (sighting_escape(f, r) for f, r in failed if r["collision"])]
+    with open(out / "results" / "sightings.jsonl", "w") as fh:
+        fh.writelines(json.dumps(x) + "\n" for x in sightings)
+    decided = [x["scenario"] for x in sightings if x["escape"] is False]
+    log(f"sightings: {len(decided)} of the {len(sightings)} {planner} collisions had no escape "
+        f"found from the first sighting of the obstacle ({time.perf_counter() - t0:.1f} s)")
     return {"planner": planner, "failures": len(failed), "witnessed": len(found),
             "not_found": missing, "rejected": rejected,
-            "by_reason": {k: sum(r["reason"] == k for _, r in failed) for k in REASONS}}
+            "by_reason": {k: sum(r["reason"] == k for _, r in failed) for k in REASONS},
+            "collisions": len(sightings),
+            "escape_at_sighting": sum(x["escape"] is True for x in sightings),
+            "no_escape_at_sighting": decided,
+            "map_or_unsighted": [x["scenario"] for x in sightings if x["escape"] is None]}
 
 
 def _write_csv(rows, path):
@@ -194,4 +207,17 @@ def _markdown(rows, by_motion, present, count, seed, solv=None) -> str:
                      if solv["not_found"] else "")
                   + (f" Found but rejected by the verifier: {', '.join(solv['rejected'])}."
                      if solv["rejected"] else "")]
+    if solv and solv.get("collisions"):
+        lines += ["", f"When was each collision decided? From the robot's state at the first "
+                  f"control time it sensed the obstacle that hit it (within the sensor range), "
+                  f"the same search, knowing the future, kept clear for 10 s or reached the goal "
+                  f"in {solv['escape_at_sighting']} of {solv['planner']}'s {solv['collisions']} "
+                  "collisions (`results/sightings.jsonl`): those the planner could still have "
+                  "avoided once it saw the obstacle, with a good enough prediction."
+                  + (f" No escape found for: {', '.join(solv['no_escape_at_sighting'])} (the "
+                     "obstacle appeared too close to a robot at speed; not found is evidence, "
+                     "not proof)." if solv["no_escape_at_sighting"] else "")
+                  + (f" The map was hit, or the obstacle never sensed, in: "
+                     f"{', '.join(solv['map_or_unsighted'])}."
+                     if solv["map_or_unsighted"] else "")]
     return "\n".join(lines) + "\n"

@@ -568,6 +568,62 @@ def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: in
             "min_clearance": None, "trajectory": rows}
 
 
+def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None,
+                    horizon_s: float = 10.0, beam: int = 2000, macro: int = 5,
+                    substeps: int = 4, margin: float = 0.01, seed: int = 0) -> dict | None:
+    """Was a collision decided by the time the robot could see what hit it?
+
+    For an episode ``result`` (as ``jaxnav simulate --json`` prints it) that ended in a
+    collision: the obstacle it hit (the one nearest the robot disc at the last row; None when
+    the map is nearer), the first control time that obstacle was sensed (present and its disc
+    within ``sensor_range`` m of the robot centre, the simulator's rule; default the DWA's
+    ``sensor_range``), and whether :func:`beam_search` from the robot's recorded state at that
+    time, knowing every obstacle's future, keeps ``margin`` of clearance for ``horizon_s``
+    seconds (or reaches the goal) -- an escape the robot still had. ``escape`` False means the
+    beam found none, which is evidence, not proof, that the obstacle decided the episode when
+    it was sensed. None for an episode that did not collide.
+
+    Returns ``{"scenario", "obstacle", "sighted_at", "hit_at", "speed_at_sighting",
+    "escape"}`` (``escape`` None where the map was hit or the obstacle was never sensed).
+    """
+    if not result.get("collision"):
+        return None
+    scn = _scenario(scenario)
+    if sensor_range is None:
+        from jaxnav.dwa.types import DWAConfig
+        sensor_range = DWAConfig().sensor_range
+    rows = np.asarray(result["trajectory"], float)
+    t_hit, xy = rows[-1, 0], rows[-1, 1:3]
+    out = {"scenario": scn.label, "obstacle": None, "sighted_at": None,
+           "hit_at": float(t_hit), "speed_at_sighting": None, "escape": None}
+    present = [j for j, o in enumerate(scn.obstacles) if t_hit >= o.appear_at - 1e-3]
+    gaps = {j: float(np.hypot(*(scn.obstacles[j].position_at(t_hit) - xy))
+                     - scn.obstacles[j].radius) for j in present}
+    from jaxnav.sim.clearance import static_distance_numpy
+    static = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy)
+    if not gaps or min(gaps.values()) > static:
+        return out  # the map (a rack) is what the robot hit
+    j = min(gaps, key=gaps.get)
+    o = scn.obstacles[j]
+    out["obstacle"] = j
+    seen = [i for i, row in enumerate(rows) if row[0] >= o.appear_at - 1e-3 and float(
+        np.hypot(*(o.position_at(row[0]) - row[1:3]))) - o.radius <= sensor_range]
+    if not seen:
+        return out
+    k = seen[0]
+    out["sighted_at"] = float(rows[k, 0])
+    out["speed_at_sighting"] = float(rows[k, 4])
+    world = search_world(scn, margin=margin)
+    k0 = int(round(rows[k, 0] / world.dt))
+    n_steps = int(math.floor(scn.time_limit / world.dt + 1e-6))
+    k_end = min(k0 + int(round(horizon_s / world.dt)), n_steps)
+    status, _, _ = beam_search(world, tuple(rows[k, 1:6]), k0, k_end, world.true_obstacle_gap,
+                               beam=int(beam), macro=int(macro), substeps=int(substeps),
+                               rng=np.random.default_rng(seed))
+    out["escape"] = status in ("goal", "horizon")
+    return out
+
+
 def solvability_table(scenarios, *, cell: float = 0.05, dt: float = DEFAULT_DT,
                       workers: int | None = None) -> list[Solvability]:
     """:func:`solvability` of each scenario (files or objects), in order, on ``workers``
