@@ -214,9 +214,10 @@ def _markdown(rows, by_motion, present, count, seed, solv=None) -> str:
                   f"in {solv['escape_at_sighting']} of {solv['planner']}'s {solv['collisions']} "
                   "collisions (`results/sightings.jsonl`): those the planner could still have "
                   "avoided once it saw the obstacle, with a good enough prediction."
-                  + (f" No escape found for: {', '.join(solv['no_escape_at_sighting'])} (the "
-                     "obstacle appeared too close to a robot at speed; not found is evidence, "
-                     "not proof)." if solv["no_escape_at_sighting"] else "")
+                  + (f" No escape found for: {', '.join(solv['no_escape_at_sighting'])} "
+                     "(evidence, not proof, that the collision was decided by the time the "
+                     "robot could sense the obstacle)." if solv["no_escape_at_sighting"]
+                     else "")
                   + (f" The map was hit, or the obstacle never sensed, in: "
                      f"{', '.join(solv['map_or_unsighted'])}."
                      if solv["map_or_unsighted"] else "")]
