@@ -180,8 +180,6 @@ def cmd_generate(args) -> int:
         raise UsageError("scenario files are JSON (jaxnav-scenario/1); --format is for maps",
                          field="--format")
     args.format = args.format or "map"
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     params = {}
     if args.kind != "barn":
         if args.resolution is not None:
@@ -192,6 +190,9 @@ def cmd_generate(args) -> int:
                           density=0.25 if args.density is None else args.density)
         elif args.size_m is not None:
             params["size_m"] = tuple(args.size_m)
+    params.update(_generator_options(args, params))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     if args.scenarios and args.kind in ("warehouse", "uniform"):
         from jaxnav.sim.generator import generate_scenarios, write_scenarios
         scenarios = generate_scenarios(args.kind, args.count, args.seed, **params)
@@ -284,6 +285,37 @@ def _check_output_file(path, option: str, suffixes=FIGURE_SUFFIXES) -> None:
         raise ConfigError(f"folder {folder} {why}", field=option)
     if not os.access(folder, os.W_OK):
         raise ConfigError(f"folder {folder} is not writable", field=option)
+
+
+def _generator_options(args, params: dict) -> dict:
+    """``jaxnav generate --option KEY=VALUE`` (VALUE a TOML value: ``2.5``, ``[0.2, 0.6]``,
+    ``true``, ``"vertical"``) as generator keyword arguments, checked as a sweep's
+    ``[scenarios.options]``; scenario options only with ``--scenarios``."""
+    import tomllib
+
+    from jaxnav.sweep.config import _GENERATE_OPTIONS, check_generator_options
+    out = {}
+    for item in args.option:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"expected KEY=VALUE, got {item!r}", field="--option")
+        if args.kind == "barn":
+            raise UsageError("the barn worlds take no generator options", field="--option")
+        try:
+            out[key] = tomllib.loads(f"value = {text}")["value"]
+        except tomllib.TOMLDecodeError:
+            raise UsageError(f"{text!r} is not a TOML value (a number, [low, high], true, "
+                             "\"text\")", field=f"--option {key}") from None
+        if key in params:
+            flag = {"size_m": "--size-m", "resolution": "--resolution"}.get(key, "--size")
+            raise UsageError(f"given twice: use {flag} or --option, not both",
+                             field=f"--option {key}")
+        if key in _GENERATE_OPTIONS and not args.scenarios:
+            raise UsageError("a scenario option: only with --scenarios",
+                             field=f"--option {key}")
+    check_generator_options(args.kind, out, field="--option")
+    return out
 
 
 def _dwa_options(planner: str, items) -> object:
@@ -452,6 +484,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="uniform: obstacle density (default 0.25)")
     s.add_argument("--scenarios", action="store_true",
                    help="write jaxnav-scenario/1 JSON files with moving obstacles")
+    s.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="a generator option (repeatable; VALUE in TOML), as a sweep's "
+                   "[scenarios.options]: e.g. --option appear_clearance=5.0 --option "
+                   "'speed=[0.2, 0.6]' --option aisle_width_m=3.0 (jaxnav.sim.generator."
+                   "generate_scenarios, jaxnav.maps.warehouse / uniform)")
     s.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("simulate", help="simulate scenario files (global plan + DWA), batched",

@@ -1,6 +1,7 @@
 """The `jaxnav` command line: exit codes, one-line errors, JSON outputs."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -84,6 +85,43 @@ def test_generate_maps_reproducible(tmp_path):
     b = sorted((tmp_path / "b").iterdir())
     assert len(a) == 3 and [p.read_text() for p in a] == [p.read_text() for p in b]
     assert main(["generate", "--kind", "uniform", "--count", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_generate_options_reach_the_generator(tmp_path):
+    from jaxnav.sim.generator import generate_scenarios
+    from jaxnav.sim.scenario import load_scenario, scenario_to_dict
+    assert main(["generate", "--kind", "warehouse", "--count", "2", "--seed", "5", "--scenarios",
+                 "--size-m", "14", "14", "--out", str(tmp_path / "s"), "--option",
+                 "speed=[0.25, 0.3]", "--option", "appear_clearance=4.0", "--option",
+                 "n_obstacles=[2, 2]"]) == 0
+    want = generate_scenarios("warehouse", 2, 5, size_m=(14.0, 14.0), speed=[0.25, 0.3],
+                              appear_clearance=4.0, n_obstacles=[2, 2])
+    got = [load_scenario(f) for f in sorted((tmp_path / "s").glob("*.json"))]
+    assert [scenario_to_dict(g) for g in got] == [scenario_to_dict(w) for w in want]
+    for g in got:
+        assert len(g.obstacles) == 2
+        assert all(0.25 - 1e-9 <= math.hypot(*o.velocity) <= 0.3 + 1e-9 for o in g.obstacles)
+    # a map option for maps alone
+    assert main(["generate", "--kind", "warehouse", "--count", "1", "--seed", "5", "--out",
+                 str(tmp_path / "m"), "--option", "aisle_width_m=3.0"]) == 0
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--scenarios", "--option", "speed=[0.6, 0.2]"], "--option speed: low (0.6) > high (0.2)"),
+    (["--scenarios", "--option", "speed=0.3"], "--option speed: must be a pair"),
+    (["--scenarios", "--option", "sped=[0.2, 0.3]"], "--option sped: unknown option"),
+    (["--scenarios", "--option", "speed=[0.2"], "--option speed: '[0.2' is not a TOML value"),
+    (["--option", "speed=[0.2, 0.3]"], "--option speed: a scenario option: only with"),
+    (["--option", "speed"], "--option: expected KEY=VALUE"),
+    (["--size-m", "10", "10", "--option", "size_m=[10, 10]"], "--option size_m: given twice"),
+])
+def test_generate_bad_option_exits_2_naming_it(tmp_path, capsys, args, needle):
+    assert main(["generate", "--kind", "warehouse", "--count", "1", "--out",
+                 str(tmp_path / "x"), *args]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert needle in err, err
+    assert not (tmp_path / "x").exists()  # nothing written, not even the folder
 
 
 def test_help_for_every_command():

@@ -565,13 +565,23 @@ def generator_options(generator: str) -> dict[str, tuple]:
     return {**_GENERATE_OPTIONS, **_MAP_OPTIONS[generator]}
 
 
-def _check_options(v: _Validator, gen: str, options: dict) -> None:
-    """Each ``[scenarios.options]`` key known to the generator and of its type."""
+def check_generator_options(generator: str, options: dict, *, field: str = "option",
+                            file=None) -> None:
+    """Check generator keyword options (``jaxnav generate --option``, ``[scenarios.options]``)
+    as a sweep does: each known to the ``warehouse`` or ``uniform`` generator and of its type.
+    Errors are :class:`ConfigError` naming ``field NAME`` (``--option speed``)."""
+    _check_options(_Validator(file), generator, options, prefix=field + " ")
+
+
+def _check_options(v: _Validator, gen: str, options: dict,
+                   prefix: str = "scenarios.options.") -> None:
+    """Each ``[scenarios.options]`` key known to the generator and of its type (errors name
+    ``prefix + NAME``)."""
     if gen not in _MAP_OPTIONS:
         return
     known = generator_options(gen)
     for name, x in options.items():
-        key = f"scenarios.options.{name}"
+        key = f"{prefix}{name}"
         kind = known.get(name)
         if kind is None:
             v.fail(f"unknown option of the {gen} generator (known: "
@@ -592,7 +602,7 @@ def _check_options(v: _Validator, gen: str, options: dict) -> None:
             if not isinstance(x, bool):
                 v.fail(f"must be true or false, got {x!r}", key)
             if name == "with_labels" and x:
-                v.fail("a sweep needs the scenarios only: leave with_labels out (or false)",
+                v.fail("only the scenarios are used here: leave with_labels out (or false)",
                        key)
         elif tag == "choice":
             v.choice(x, key, kind[1])
