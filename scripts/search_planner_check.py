@@ -93,9 +93,10 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
                     c = last[1:3]
                     sensed.append((c, last[3:5], o.radius))
                     if mean_s > 0:  # a second hypothesis: the mean velocity seen over mean_s
-                        back = max(o.appear_at, t - mean_s)
-                        if t - back > 0.5:
-                            sensed.append((c, (c - o.position_at(back)) / (t - back), o.radius))
+                        track = np.array(seen[i])
+                        past = track[track[:, 0] >= t - mean_s - 1e-9][0]  # as sensed then
+                        if t - past[0] > 0.5:
+                            sensed.append((c, (c - past[1:3]) / (t - past[0]), o.radius))
 
         def predicted_gap(ax, ay, tt, t=t, sensed=sensed):
             gap = np.full(ax.shape, np.inf)
@@ -168,16 +169,18 @@ def _fit_at(omega, tc, pos, vel, w_vel):
 
 def fit_motion(hist: np.ndarray, t_now: float, min_span: float = 0.5, max_amp: float = 1.5,
                noise: tuple = (0.0, 0.0)):
-    """A motion law fitted to an obstacle's sensed track ``hist`` (rows t, x, y, vx, vy):
-    constant velocity, or constant velocity plus a sinusoidal sway of one period (the
-    paper's linear and sinusoidal obstacles); the momentary velocity when the track is
-    shorter than ``min_span`` seconds or the sway fitted is implausible (> ``max_amp`` m).
-    ``noise`` (m, m/s): the track's error standard deviations; with errors the sway is kept
-    only where it explains the track significantly better than a straight line (residual
-    drop > 25 position variances, the 4 extra coefficients at p < 1e-4).
+    """A motion law for an obstacle from its sensed track ``hist`` (rows t, x, y, vx, vy, the
+    last at ``t_now``): constant velocity plus a sinusoidal sway of one period fitted by least
+    squares to the whole track (the paper's sinusoidal obstacles), or else the momentary
+    position and velocity (the last row: the paper's linear obstacles, and the fall-back when
+    the track is shorter than ``min_span`` seconds, the sway does not explain the track much
+    better than a straight line, or its amplitude exceeds ``max_amp`` m).
+    ``noise`` (m, m/s): the track's error standard deviations; with errors the sway must lower
+    the residual by more than 25 position variances (a conservative threshold, not a
+    calibrated test: the period is chosen among many).
     Returns ``f(tt) -> (len(tt), 2)`` positions."""
     w_vel = noise[0] / noise[1] if noise[0] > 0 and noise[1] > 0 else 1.0
-    t0 = hist[-1, 0]
+    t0 = float(t_now)
     tc = hist[:, 0] - t0
     pos, vel = hist[:, 1:3], hist[:, 3:5]
     p_now, v_now = pos[-1], vel[-1]
@@ -200,7 +203,8 @@ def fit_motion(hist: np.ndarray, t_now: float, min_span: float = 0.5, max_amp: f
             lo = m1
     omega = 2 * np.pi / (0.5 * (lo + hi))
     coef, r = _fit_at(omega, tc, pos, vel, w_vel)
-    amp = float(np.hypot(coef[2], coef[3]).max())
+    # the sway a sin + b cos (a, b vectors) reaches the largest singular value of [a b]
+    amp = float(np.linalg.svd(coef[2:4], compute_uv=False)[0])
     scale = len(hist) * 1e-8
     significant = lin_res - r > 25.0 * noise[0] ** 2 if noise[0] > 0 else r <= 0.5 * lin_res
     if lin_res <= scale or not significant or amp > max_amp:

@@ -208,6 +208,34 @@ def test_navigation_table_is_verified_and_seeded(runs):
     assert len(sa.read_text().splitlines()) == solv["collisions"]
 
 
+def test_witnesses_report_each_collision_from_its_sighting(tmp_path):
+    """The navigation run's failure analysis on a synthetic collision (the slow runs above have
+    too few episodes to be sure of one): an obstacle that appears 1 m ahead of a robot at
+    1 m/s, which a witness from the start avoids but no escape from the sighting can."""
+    import json
+
+    from jaxnav.grid import Grid
+    from jaxnav.reproduce.navigation import _markdown, _witnesses
+    from jaxnav.sim.scenario import ObstacleSpec, Scenario, save_scenario
+    scn = Scenario(grid=Grid(np.zeros((12, 80), bool), 0.25), start=(1.0, 1.5, 0.0),
+                   goal=(10.0, 1.5), obstacles=(ObstacleSpec("static", (6.0, 1.5), radius=0.3,
+                                                             appear_at=4.0),),
+                   time_limit=40.0, goal_tolerance=0.3, name="ambush")
+    f = save_scenario(scn, tmp_path / "ambush.json")
+    rows = [[t, 1.0 + t, 1.5, 0.0, 1.0, 0.0] for t in np.arange(0.0, 4.5 + 1e-9, 0.1)]
+    result = {"scenario": "ambush", "success": False, "collision": True, "reason": "collision",
+              "trajectory": rows}
+    (tmp_path / "results").mkdir()
+    solv = _witnesses(tmp_path, [f], "improved", [result], lambda *a: None)
+    assert solv["failures"] == 1 and solv["collisions"] == 1
+    assert solv["escape_at_sighting"] == 0 and solv["no_escape_at_sighting"] == ["ambush"]
+    assert solv["witnessed"] == 1  # knowing the future from the start, it can be avoided
+    line, = (tmp_path / "results" / "sightings.jsonl").read_text().splitlines()
+    assert json.loads(line)["sighted_at"] == pytest.approx(4.0)
+    md = _markdown([], {}, {}, 1, 0, solv)
+    assert "in 0 of improved's 1 collisions" in md and "No escape found for: ambush" in md
+
+
 @pytest.mark.slow
 def test_timing_columns_are_the_only_ones_dropped(runs):
     (a, _), _ = runs

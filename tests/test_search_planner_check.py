@@ -61,3 +61,16 @@ def test_with_noise_a_straight_track_is_not_given_a_sway():
     tt = t_now + np.arange(1, 31) * 0.1
     expect = h[-1, 1:3] + np.outer(tt - t_now, h[-1, 3:5])  # the momentary (noisy) line
     np.testing.assert_allclose(fit_motion(h, t_now, noise=noise)(tt), expect)
+
+
+def test_a_sway_wider_than_max_amp_is_not_trusted():
+    # 1.9 m of sway at 45 degrees: 1.34 m along each axis, 1.9 m along the sway
+    wide = ObstacleSpec(kind="sinusoidal", position=(2.0, 1.0), velocity=(0.5, 0.5),
+                        radius=0.3, amplitude=1.9, period=12.0)
+    t_now = 6.0
+    h = _track(wide, t_now, 2.0)
+    tt = t_now + np.arange(1, 31) * 0.1
+    momentary = h[-1, 1:3] + np.outer(tt - t_now, h[-1, 3:5])
+    np.testing.assert_allclose(fit_motion(h, t_now, max_amp=1.5)(tt), momentary)
+    truth = np.array([wide.position_at(t) for t in tt])
+    assert np.abs(fit_motion(h, t_now, max_amp=2.5)(tt) - truth).max() < 1e-3

@@ -311,9 +311,22 @@ def test_sighting_escape_tells_an_ambush_from_a_collision_the_robot_could_avoid(
     # with a 0.75 m sensor range the early obstacle is first seen when the ambush appears
     late = sighting_escape(scn, result, sensor_range=0.75, beam=300)
     assert late["sighted_at"] == pytest.approx(4.0) and late["escape"] is False
-    # a robot that drives into the wall hit the map, not the obstacle far behind it
-    wall = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(19.0, 1.5),
-                    obstacles=(ObstacleSpec("static", (2.0, 0.5), radius=0.3),),
-                    time_limit=40.0, goal_tolerance=0.3)
-    hit = sighting_escape(wall, {"collision": True, "trajectory": _straight_run(18.9)}, beam=50)
-    assert hit["obstacle"] is None and hit["escape"] is None
+    # at the end wall (0.1 m from the robot centre), with an obstacle 0.15 m away: the map
+    # is what it hit; an obstacle 0.05 m away is
+    into_wall = {"collision": True, "trajectory": _straight_run(18.9)}
+    for spec, hit_obstacle in ((ObstacleSpec("static", (19.55, 1.5), radius=0.2), False),
+                               (ObstacleSpec("static", (19.45, 1.5), radius=0.4), True)):
+        scn = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(10.0, 1.5), obstacles=(spec,),
+                       time_limit=40.0, goal_tolerance=0.3)
+        hit = sighting_escape(scn, into_wall, beam=50)
+        assert (hit["obstacle"] == 0) is hit_obstacle, hit
+        # sensed 5 m ahead, it could have braked
+        assert hit["escape"] is (True if hit_obstacle else None), hit
+    # an obstacle that appears on the robot: sighted at the collision row, no escape
+    on_top = Scenario(grid=g, start=(1.0, 1.5, 0.0), goal=(19.0, 1.5),
+                      obstacles=(ObstacleSpec("static", (5.6, 1.5), radius=0.3,
+                                              appear_at=4.5),), time_limit=40.0)
+    got = sighting_escape(on_top, result, beam=50)
+    assert got["sighted_at"] == pytest.approx(4.5) and got["escape"] is False
+    with pytest.raises(ConfigError):
+        sighting_escape(on_top, result, beam=0)

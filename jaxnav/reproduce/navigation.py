@@ -145,7 +145,8 @@ def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
     # Each collision from the moment the robot first sensed what hit it: did it still have an
     # escape then (knowing the future)? None found = decided by the obstacle's appearance.
     t0 = time.perf_counter()
-    sightings = [s for s in (sighting_escape(f, r) for f, r in failed if r["collision"])]
+    sightings = [sighting_escape(f, r) for f, r in failed
+                 if r.get("collision") and r.get("trajectory")]
     with open(out / "results" / "sightings.jsonl", "w") as fh:
         fh.writelines(json.dumps(x) + "\n" for x in sightings)
     decided = [x["scenario"] for x in sightings if x["escape"] is False]

@@ -224,17 +224,27 @@ def _setting(scn, cell, dt, goal_tolerance):
     return s, grid.resolution / s, grid.subdivided_distance_field(s), _robot_limits(scn), tol
 
 
+def _gaps(scn, xy, t: float) -> tuple[float, dict[int, float]]:
+    """Distances (m) from the point ``xy`` to the map (blocked squares, the outside) and to
+    each obstacle disc present at time ``t`` (index: distance); no robot radius."""
+    from jaxnav.sim.clearance import static_distance_numpy
+    xy = np.asarray(xy, float)
+    static = float(static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy))
+    return static, {j: float(np.hypot(*(xy - o.position_at(t)))) - o.radius
+                    for j, o in enumerate(scn.obstacles) if _present(o, t)}
+
+
+def _present(o, t: float) -> bool:
+    """The simulator's rule (``jaxnav.sim.obstacles.obstacles_present``): appeared by ``t``,
+    compared in float32 (a trajectory's times are float32)."""
+    return bool(np.float32(t) >= np.float32(o.appear_at))
+
+
 def disc_gap(scn, xy, t: float) -> float:
     """The exact gap (m) between the robot disc at ``xy`` and the map (blocked squares, the
     outside) or the obstacles present at time ``t``: negative is a collision."""
-    from jaxnav.sim.clearance import static_distance_numpy
-    xy = np.asarray(xy, float)
-    r = scn.robot_radius
-    gap = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy) - r
-    for o in scn.obstacles:
-        if t >= o.appear_at:
-            gap = min(gap, float(np.hypot(*(xy - o.position_at(t)))) - o.radius - r)
-    return gap
+    static, obstacles = _gaps(scn, xy, t)
+    return min([static, *obstacles.values()]) - scn.robot_radius
 
 
 def _start_outcome(scn, tol) -> str | None:
@@ -588,6 +598,10 @@ def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None
     """
     if not result.get("collision"):
         return None
+    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0 or not horizon_s > 0:
+        raise ConfigError(f"beam and macro must be >= 1, substeps >= 0 and horizon_s > 0; got "
+                          f"beam={beam!r}, macro={macro!r}, substeps={substeps!r}, "
+                          f"horizon_s={horizon_s!r}", field="beam")
     scn = _scenario(scenario)
     if sensor_range is None:
         from jaxnav.dwa.types import DWAConfig
@@ -596,23 +610,22 @@ def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None
     t_hit, xy = rows[-1, 0], rows[-1, 1:3]
     out = {"scenario": scn.label, "obstacle": None, "sighted_at": None,
            "hit_at": float(t_hit), "speed_at_sighting": None, "escape": None}
-    present = [j for j, o in enumerate(scn.obstacles) if t_hit >= o.appear_at - 1e-3]
-    gaps = {j: float(np.hypot(*(scn.obstacles[j].position_at(t_hit) - xy))
-                     - scn.obstacles[j].radius) for j in present}
-    from jaxnav.sim.clearance import static_distance_numpy
-    static = static_distance_numpy(scn.grid.occupancy, scn.grid.resolution, xy)
+    static, gaps = _gaps(scn, xy, t_hit)
     if not gaps or min(gaps.values()) > static:
         return out  # the map (a rack) is what the robot hit
     j = min(gaps, key=gaps.get)
     o = scn.obstacles[j]
     out["obstacle"] = j
-    seen = [i for i, row in enumerate(rows) if row[0] >= o.appear_at - 1e-3 and float(
+    seen = [i for i, row in enumerate(rows) if _present(o, row[0]) and float(
         np.hypot(*(o.position_at(row[0]) - row[1:3]))) - o.radius <= sensor_range]
     if not seen:
         return out
     k = seen[0]
     out["sighted_at"] = float(rows[k, 0])
     out["speed_at_sighting"] = float(rows[k, 4])
+    if disc_gap(scn, rows[k, 1:3], rows[k, 0]) < 0:  # it appeared on the robot: no escape
+        out["escape"] = False
+        return out
     world = search_world(scn, margin=margin)
     k0 = int(round(rows[k, 0] / world.dt))
     n_steps = int(math.floor(scn.time_limit / world.dt + 1e-6))
