@@ -291,16 +291,21 @@ def _generator_options(args, params: dict) -> dict:
     """``jaxnav generate --option KEY=VALUE`` (VALUE a TOML value: ``2.5``, ``[0.2, 0.6]``,
     ``true``, ``"vertical"``) as generator keyword arguments, checked as a sweep's
     ``[scenarios.options]``; scenario options only with ``--scenarios``."""
+    return _parse_generator_options(args.option, args.kind, args.scenarios, params)
+
+
+def _parse_generator_options(items, kind: str, scenarios: bool, params: dict) -> dict:
+    """``--option KEY=VALUE`` items as checked keyword arguments of the ``kind`` generator."""
     import tomllib
 
     from jaxnav.sweep.config import _GENERATE_OPTIONS, check_generator_options
     out = {}
-    for item in args.option:
+    for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
             raise UsageError(f"expected KEY=VALUE, got {item!r}", field="--option")
-        if args.kind == "barn":
+        if kind == "barn":
             raise UsageError("the barn worlds take no generator options", field="--option")
         try:
             out[key] = tomllib.loads(f"value = {text}")["value"]
@@ -311,10 +316,10 @@ def _generator_options(args, params: dict) -> dict:
             flag = {"size_m": "--size-m", "resolution": "--resolution"}.get(key, "--size")
             raise UsageError(f"given twice: use {flag} or --option, not both",
                              field=f"--option {key}")
-        if key in _GENERATE_OPTIONS and not args.scenarios:
+        if key in _GENERATE_OPTIONS and not scenarios:
             raise UsageError("a scenario option: only with --scenarios",
                              field=f"--option {key}")
-    check_generator_options(args.kind, out, field="--option")
+    check_generator_options(kind, out, field="--option")
     return out
 
 
@@ -395,7 +400,8 @@ def cmd_verify(args) -> int:
 def cmd_reproduce(args) -> int:
     out = Path(args.out)
     if not args.navigation:
-        for option, value in (("--count", args.count), ("--nav-seed", args.nav_seed)):
+        for option, value in (("--count", args.count), ("--nav-seed", args.nav_seed),
+                              ("--option", args.option or None)):
             if value is not None:
                 raise UsageError("only with --navigation", field=option)
     for option, value, least in (("--seed", args.seed, 0), ("--nav-seed", args.nav_seed, 0),
@@ -405,7 +411,12 @@ def cmd_reproduce(args) -> int:
     if args.navigation:
         from jaxnav.reproduce.navigation import run_navigation
         given = {"count": args.count, "seed": args.nav_seed}  # None: run_navigation's default
-        res = run_navigation(out, **{k: v for k, v in given.items() if v is not None})
+        options = _parse_generator_options(args.option, "warehouse", True, {})
+        if "with_labels" in options:
+            raise UsageError("the navigation run sets with_labels itself",
+                             field="--option with_labels")
+        res = run_navigation(out, options=options,
+                             **{k: v for k, v in given.items() if v is not None})
         print(res["markdown"])
         print(f"jaxnav reproduce --navigation: table at {out / 'navigation.md'}",
               file=sys.stderr)
@@ -523,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--navigation: scenarios (default 200)")
     s.add_argument("--nav-seed", type=int, default=None,
                    help="--navigation: generator seed (default 7)")
+    s.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="--navigation: a warehouse generator option, as for jaxnav generate "
+                   "(e.g. --option appear_clearance=5.0)")
     s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",

@@ -124,6 +124,28 @@ def test_generate_bad_option_exits_2_naming_it(tmp_path, capsys, args, needle):
     assert not (tmp_path / "x").exists()  # nothing written, not even the folder
 
 
+def test_reproduce_navigation_takes_generator_options(tmp_path, capsys, monkeypatch):
+    import jaxnav.reproduce.navigation as nav
+    seen = {}
+
+    def fake_run(out, **kw):
+        seen.update(kw)
+        return {"markdown": nav._markdown([], {}, {}, 3, 7, None, kw["options"])}
+    monkeypatch.setattr(nav, "run_navigation", fake_run)
+    assert main(["reproduce", "--navigation", "--count", "3", "--out", str(tmp_path / "n"),
+                 "--option", "appear_clearance=5.0", "--option", "speed=[0.2, 0.5]"]) == 0
+    assert seen == {"count": 3, "options": {"appear_clearance": 5.0, "speed": [0.2, 0.5]}}
+    out = capsys.readouterr().out
+    assert "--option 'appear_clearance=5.0' --option 'speed=[0.2,0.5]'" in out
+    for args, needle in ((["--option", "appear_clearance=5.0"], "--option: only with"),
+                         (["--navigation", "--option", "aisle=3"], "--option aisle: unknown"),
+                         (["--navigation", "--option", "with_labels=true"],
+                          "--option with_labels")):
+        assert main(["reproduce", "--out", str(tmp_path / "x"), *args]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and needle in err, err
+
+
 def test_help_for_every_command():
     for cmd in ("plan", "scen", "simulate", "generate", "reproduce", "sweep", "bench", "demo"):
         rc, out, _ = run_cli(cmd, "--help")

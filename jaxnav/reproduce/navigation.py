@@ -47,9 +47,10 @@ def _log(enabled):
 
 
 def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
-                   progress: bool = True) -> dict:
-    """Generate ``count`` warehouse scenarios of ``seed``, simulate each planner on all of them,
-    verify every result (:func:`jaxnav.verify.verify_results`) and write the table.
+                   progress: bool = True, options: dict | None = None) -> dict:
+    """Generate ``count`` warehouse scenarios of ``seed`` (``options``: keyword arguments of
+    :func:`jaxnav.sim.generator.generate_scenarios`, default none), simulate each planner on
+    all of them, verify every result (:func:`jaxnav.verify.verify_results`) and write the table.
 
     Returns ``{"rows": [...], "markdown": str, "by_motion": {...}, "files": [...]}``.
     """
@@ -61,7 +62,9 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
     log = _log(progress)
     out = Path(out_dir)
     (out / "results").mkdir(parents=True, exist_ok=True)
-    scenarios, labels = generate_scenarios("warehouse", count, seed, with_labels=True)
+    options = dict(options or {})
+    scenarios, labels = generate_scenarios("warehouse", count, seed, with_labels=True,
+                                           **options)
     files = write_scenarios(scenarios, out / "scenarios")
     log(f"{count} warehouse scenarios of seed {seed} in {out / 'scenarios'}")
     rows, by_motion = [], {}
@@ -107,11 +110,12 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
     for lab in labels:
         for m in set(lab):
             present[m] = present.get(m, 0) + 1
-    md = _markdown(rows, by_motion, present, count, seed, solv)
+    md = _markdown(rows, by_motion, present, count, seed, solv, options)
     _write_csv(rows, out / "navigation.csv")
     (out / "navigation.md").write_text(md)
     (out / "navigation.json").write_text(json.dumps(
-        {"count": count, "seed": seed, "rows": rows, "failures_by_motion": by_motion,
+        {"count": count, "seed": seed, "options": options, "rows": rows,
+         "failures_by_motion": by_motion,
          "scenarios_with_motion": present, "solvability": solv}, indent=1,
         default=float) + "\n")
     return {"rows": rows, "markdown": md, "by_motion": by_motion,
@@ -173,10 +177,14 @@ def _pct(rate, lo, hi):
     return "–" if not np.isfinite(rate) else f"{100 * rate:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def _markdown(rows, by_motion, present, count, seed, solv=None) -> str:
+def _markdown(rows, by_motion, present, count, seed, solv=None, options=None) -> str:
+    flags = "".join(f" --option '{k}={json.dumps(v, separators=(',', ':'))}'"
+                    for k, v in sorted((options or {}).items()))
+    what = ("1-4 moving obstacles at 0.2-0.8 m/s crossing, head-on or weaving across the planned "
+            "path" if not options else "moving obstacles crossing, head-on or weaving across the "
+            "planned path, with the generator options given")
     lines = [f"Navigation on {count} generated warehouse scenarios (`jaxnav generate --kind "
-             f"warehouse --count {count} --seed {seed} --scenarios`; 1-4 moving obstacles at "
-             "0.2-0.8 m/s crossing, head-on or weaving across the planned path). Rates with "
+             f"warehouse --count {count} --seed {seed} --scenarios{flags}`; {what}). Rates with "
              "Wilson 95 % intervals; every success re-checked by `jaxnav verify`.", "",
              "| planner | success | collision | timeout | no path | successes verified | "
              "travel time of successes (s) |", "| --- | --- | --- | --- | --- | --- | --- |"]
