@@ -180,17 +180,20 @@ def cmd_generate(args) -> int:
         raise UsageError("scenario files are JSON (jaxnav-scenario/1); --format is for maps",
                          field="--format")
     args.format = args.format or "map"
-    params = {}
+    params = {}  # what the flags give; --option may not give it again
     if args.kind != "barn":
         if args.resolution is not None:
             params["resolution"] = args.resolution
         if args.kind == "uniform":
-            w, h = args.size or (50, 50)
-            params.update(width=w, height=h,
-                          density=0.25 if args.density is None else args.density)
+            if args.size is not None:
+                params.update(width=args.size[0], height=args.size[1])
+            if args.density is not None:
+                params["density"] = args.density
         elif args.size_m is not None:
             params["size_m"] = tuple(args.size_m)
-    params.update(_generator_options(args, params))
+    params.update(_parse_generator_options(args.option, args.kind, args.scenarios, params))
+    if args.kind == "uniform":  # the command's defaults (not the generator's)
+        params = {"width": 50, "height": 50, "density": 0.25, **params}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.scenarios and args.kind in ("warehouse", "uniform"):
@@ -287,15 +290,16 @@ def _check_output_file(path, option: str, suffixes=FIGURE_SUFFIXES) -> None:
         raise ConfigError(f"folder {folder} is not writable", field=option)
 
 
-def _generator_options(args, params: dict) -> dict:
-    """``jaxnav generate --option KEY=VALUE`` (VALUE a TOML value: ``2.5``, ``[0.2, 0.6]``,
-    ``true``, ``"vertical"``) as generator keyword arguments, checked as a sweep's
-    ``[scenarios.options]``; scenario options only with ``--scenarios``."""
-    return _parse_generator_options(args.option, args.kind, args.scenarios, params)
+#: The flag of ``jaxnav generate`` that sets each generator keyword.
+_GENERATE_FLAGS = {"size_m": "--size-m", "resolution": "--resolution", "width": "--size",
+                   "height": "--size", "density": "--density"}
 
 
-def _parse_generator_options(items, kind: str, scenarios: bool, params: dict) -> dict:
-    """``--option KEY=VALUE`` items as checked keyword arguments of the ``kind`` generator."""
+def _parse_generator_options(items, kind: str, scenarios: bool, given: dict) -> dict:
+    """``--option KEY=VALUE`` items (VALUE a TOML value: ``2.5``, ``[0.2, 0.6]``, ``true``,
+    ``"vertical"``) as keyword arguments of the ``kind`` generator, checked as a sweep's
+    ``[scenarios.options]``; scenario options only with ``scenarios``, none that a flag
+    already ``given``."""
     import tomllib
 
     from jaxnav.sweep.config import _GENERATE_OPTIONS, check_generator_options
@@ -312,9 +316,8 @@ def _parse_generator_options(items, kind: str, scenarios: bool, params: dict) ->
         except tomllib.TOMLDecodeError:
             raise UsageError(f"{text!r} is not a TOML value (a number, [low, high], true, "
                              "\"text\")", field=f"--option {key}") from None
-        if key in params:
-            flag = {"size_m": "--size-m", "resolution": "--resolution"}.get(key, "--size")
-            raise UsageError(f"given twice: use {flag} or --option, not both",
+        if key in given:
+            raise UsageError(f"given twice: use {_GENERATE_FLAGS[key]} or --option, not both",
                              field=f"--option {key}")
         if key in _GENERATE_OPTIONS and not scenarios:
             raise UsageError("a scenario option: only with --scenarios",

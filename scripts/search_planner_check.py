@@ -61,19 +61,21 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
     def velocity(o, t):  # the analytic derivative of the motion law (the DWA's sensing)
         return (o.position_at(t + eps) - o.position_at(t - eps)) / (2 * eps)
 
+    def in_range(o, t, xy):  # present and its disc within the sensor range (the DWA's rule)
+        return t >= o.appear_at and np.hypot(*(o.position_at(t) - xy)) - o.radius \
+            <= sensor_range
+
     noise_rng = np.random.default_rng([seed, 1])
     seen = [[] for _ in scn.obstacles]  # per obstacle: (t, x, y, vx, vy) at each period in range
 
     def sense(t, xy):
         for i, o in enumerate(scn.obstacles):
-            if t >= o.appear_at:
-                c = o.position_at(t)
-                if np.hypot(*(c - xy)) - o.radius <= sensor_range:
-                    u = velocity(o, t)
-                    if noise[0] > 0 or noise[1] > 0:  # the tracker's errors (default: exact)
-                        c = c + noise_rng.normal(0.0, noise[0], 2)
-                        u = u + noise_rng.normal(0.0, noise[1], 2)
-                    seen[i].append((t, *c, *u))
+            if in_range(o, t, xy):
+                c, u = o.position_at(t), velocity(o, t)
+                if noise[0] > 0 or noise[1] > 0:  # the tracker's errors (default: exact)
+                    c = c + noise_rng.normal(0.0, noise[0], 2)
+                    u = u + noise_rng.normal(0.0, noise[1], 2)
+                seen[i].append((t, *c, *u))
 
     sense(0.0, np.array(state[:2]))
 
@@ -82,21 +84,19 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
         xy = np.array(state[:2])
         sensed = []
         for i, o in enumerate(scn.obstacles):
-            if t >= o.appear_at:
-                c = o.position_at(t)
-                if np.hypot(*(c - xy)) - o.radius <= sensor_range:
-                    if predict == "fit":
-                        sensed.append((fit_motion(np.array(seen[i]), t, noise=noise), None,
-                                       o.radius))
-                        continue
-                    last = np.array(seen[i][-1])  # sensed at this period (with its noise)
-                    c = last[1:3]
-                    sensed.append((c, last[3:5], o.radius))
-                    if mean_s > 0:  # a second hypothesis: the mean velocity seen over mean_s
-                        track = np.array(seen[i])
-                        past = track[track[:, 0] >= t - mean_s - 1e-9][0]  # as sensed then
-                        if t - past[0] > 0.5:
-                            sensed.append((c, (c - past[1:3]) / (t - past[0]), o.radius))
+            if not in_range(o, t, xy):
+                continue
+            if predict == "fit":
+                sensed.append((fit_motion(np.array(seen[i]), t, noise=noise), None, o.radius))
+                continue
+            last = np.array(seen[i][-1])  # sensed at this period (with its noise)
+            c = last[1:3]
+            sensed.append((c, last[3:5], o.radius))
+            if mean_s > 0:  # a second hypothesis: the mean velocity seen over mean_s
+                track = np.array(seen[i])
+                past = track[track[:, 0] >= t - mean_s - 1e-9][0]  # as sensed then
+                if t - past[0] > 0.5:
+                    sensed.append((c, (c - past[1:3]) / (t - past[0]), o.radius))
 
         def predicted_gap(ax, ay, tt, t=t, sensed=sensed):
             gap = np.full(ax.shape, np.inf)
@@ -117,8 +117,7 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
             def predicted_gap(ax, ay, tt, t=t, xy=xy):
                 gap = np.full(ax.shape, np.inf)
                 for o in scn.obstacles:
-                    if t >= o.appear_at and np.hypot(*(o.position_at(t) - xy)) - o.radius \
-                            <= sensor_range:
+                    if in_range(o, t, xy):
                         c = np.array([o.position_at(x) for x in tt])
                         d = np.hypot(ax - c[:, 0:1], ay - c[:, 1:2]) - o.radius - r
                         gap = np.minimum(gap, d - obstacle_margin)

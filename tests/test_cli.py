@@ -104,6 +104,12 @@ def test_generate_options_reach_the_generator(tmp_path):
     # a map option for maps alone
     assert main(["generate", "--kind", "warehouse", "--count", "1", "--seed", "5", "--out",
                  str(tmp_path / "m"), "--option", "aisle_width_m=3.0"]) == 0
+    # an option a flag could give, when the flag is not given (its default is no conflict)
+    for d, how in (("u1", ["--option", "density=0.3"]), ("u2", ["--density", "0.3"])):
+        assert main(["generate", "--kind", "uniform", "--count", "1", "--out",
+                     str(tmp_path / d), *how]) == 0
+    (a,), (b,) = ((tmp_path / d).iterdir() for d in ("u1", "u2"))
+    assert a.read_text() == b.read_text()
 
 
 @pytest.mark.parametrize("args,needle", [

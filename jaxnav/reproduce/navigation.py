@@ -127,35 +127,39 @@ def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
     verified trajectory of the same unicycle robot that knows the obstacles' future
     (:func:`jaxnav.reproduce.solvability.unicycle_witness`), written to
     ``results/witness.jsonl``: which failures the scenarios themselves forced."""
-    from jaxnav.reproduce.solvability import sighting_escape, unicycle_witness
+    from jaxnav.reproduce.solvability import search_world, sighting_escape, unicycle_witness
     from jaxnav.verify import verify_episode
 
     failed = [(f, r) for f, r in zip(files, results) if not r["success"]]
-    t0 = time.perf_counter()
-    found, missing, rejected = [], [], []
+    t_witness = t_sighting = 0.0
+    found, missing, rejected, sightings = [], [], [], []
     for f, r in failed:
-        w = unicycle_witness(f)
+        world = search_world(f)  # one per failure, for both searches
+        t0 = time.perf_counter()
+        w = unicycle_witness(f, world=world)
         if w is None:
             missing.append(r["scenario"])
         elif verify_episode(f, w).ok:  # only what the outside checker confirms counts
             found.append(w)
         else:
             rejected.append(r["scenario"])
+        t1 = time.perf_counter()
+        t_witness += t1 - t0
+        # A collision from the moment the robot first sensed what hit it: did it still have
+        # an escape then (knowing the future)? None found = decided by the appearance.
+        if r.get("collision") and r.get("trajectory"):
+            sightings.append(sighting_escape(f, r, world=world))
+            t_sighting += time.perf_counter() - t1
     with open(out / "results" / "witness.jsonl", "w") as fh:
         fh.writelines(json.dumps(w) + "\n" for w in found)
     log(f"witnesses: {len(found)} of the {len(failed)} {planner} failures solved by the same "
-        f"robot knowing the obstacles' future, verified ({time.perf_counter() - t0:.1f} s)"
+        f"robot knowing the obstacles' future, verified ({t_witness:.1f} s)"
         + (f"; {len(rejected)} found but rejected by the verifier" if rejected else ""))
-    # Each collision from the moment the robot first sensed what hit it: did it still have an
-    # escape then (knowing the future)? None found = decided by the obstacle's appearance.
-    t0 = time.perf_counter()
-    sightings = [sighting_escape(f, r) for f, r in failed
-                 if r.get("collision") and r.get("trajectory")]
     with open(out / "results" / "sightings.jsonl", "w") as fh:
         fh.writelines(json.dumps(x) + "\n" for x in sightings)
     decided = [x["scenario"] for x in sightings if x["escape"] is False]
     log(f"sightings: {len(decided)} of the {len(sightings)} {planner} collisions had no escape "
-        f"found from the first sighting of the obstacle ({time.perf_counter() - t0:.1f} s)")
+        f"found from the first sighting of the obstacle ({t_sighting:.1f} s)")
     return {"planner": planner, "failures": len(failed), "witnessed": len(found),
             "not_found": missing, "rejected": rejected,
             "by_reason": {k: sum(r["reason"] == k for _, r in failed) for k in REASONS},

@@ -538,9 +538,21 @@ def apply_controls(world: SearchWorld, state, picks, macro: int, last_steps: int
     return rows
 
 
+def _check_search(beam, macro, substeps) -> None:
+    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0:
+        raise ConfigError(f"beam and macro must be >= 1 and substeps >= 0; got beam={beam!r}, "
+                          f"macro={macro!r}, substeps={substeps!r}", field="beam")
+
+
+def _last_step(scn, dt: float) -> int:
+    """The last control step within the scenario's time limit."""
+    return int(math.floor(scn.time_limit / dt + 1e-6))
+
+
 def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: int = 4,
                      margin: float = 0.01, cell: float = 0.05, dt: float = DEFAULT_DT,
-                     goal_tolerance: float | None = None, seed: int = 0) -> dict | None:
+                     goal_tolerance: float | None = None, seed: int = 0,
+                     world: SearchWorld | None = None) -> dict | None:
     """Search for a successful trajectory of the scenario's unicycle robot (its speed, turn rate
     and both acceleration limits; no reversing unless ``v_min < 0``) that knows every
     obstacle's future: :func:`beam_search` from the start to the time limit against the
@@ -551,16 +563,18 @@ def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: in
     theta, v, omega``, ``success``, ``travel_time``, ...) that :func:`jaxnav.verify.verify_episode`
     can check, or None when the beam finds none (which proves nothing) or the start already
     decides the episode. Limits and goal tolerance as for :func:`solvability`; the search ends at
-    the last control time within the time limit.
+    the last control time within the time limit. ``world``: the scenario's
+    :func:`search_world`, when the caller has it (``margin``, ``cell``, ``dt`` and
+    ``goal_tolerance`` are then its own).
     """
-    scn = _scenario(scenario)
-    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0:
-        raise ConfigError(f"beam and macro must be >= 1 and substeps >= 0; got beam={beam!r}, "
-                          f"macro={macro!r}, substeps={substeps!r}", field="beam")
-    world = search_world(scn, margin=margin, cell=cell, dt=dt, goal_tolerance=goal_tolerance)
+    _check_search(beam, macro, substeps)
+    if world is None:
+        world = search_world(scenario, margin=margin, cell=cell, dt=dt,
+                             goal_tolerance=goal_tolerance)
+    scn, dt = world.scenario, world.dt
     if _start_outcome(scn, world.tolerance) is not None:
         return None
-    n_steps = int(math.floor(scn.time_limit / dt + 1e-6))
+    n_steps = _last_step(scn, dt)
     start = (*scn.start, 0.0, 0.0)
     status, picks, last = beam_search(world, start, 0, n_steps, world.true_obstacle_gap,
                                       beam=int(beam), macro=int(macro), substeps=int(substeps),
@@ -580,7 +594,8 @@ def unicycle_witness(scenario, *, beam: int = 2000, macro: int = 5, substeps: in
 
 def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None,
                     horizon_s: float = 10.0, beam: int = 2000, macro: int = 5,
-                    substeps: int = 4, margin: float = 0.01, seed: int = 0) -> dict | None:
+                    substeps: int = 4, margin: float = 0.01, seed: int = 0,
+                    world: SearchWorld | None = None) -> dict | None:
     """Was a collision decided by the time the robot could see what hit it?
 
     For an episode ``result`` (as ``jaxnav simulate --json`` prints it) that ended in a
@@ -595,14 +610,15 @@ def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None
 
     Returns ``{"scenario", "obstacle", "sighted_at", "hit_at", "speed_at_sighting",
     "escape"}`` (``escape`` None where the map was hit or the obstacle was never sensed).
+    ``world``: the scenario's :func:`search_world`, when the caller has it (``margin`` is then
+    its own).
     """
     if not result.get("collision"):
         return None
-    if int(beam) < 1 or int(macro) < 1 or int(substeps) < 0 or not horizon_s > 0:
-        raise ConfigError(f"beam and macro must be >= 1, substeps >= 0 and horizon_s > 0; got "
-                          f"beam={beam!r}, macro={macro!r}, substeps={substeps!r}, "
-                          f"horizon_s={horizon_s!r}", field="beam")
-    scn = _scenario(scenario)
+    _check_search(beam, macro, substeps)
+    if not horizon_s > 0:
+        raise ConfigError(f"must be > 0 s, got {horizon_s!r}", field="horizon_s")
+    scn = world.scenario if world is not None else _scenario(scenario)
     if sensor_range is None:
         from jaxnav.dwa.types import DWAConfig
         sensor_range = DWAConfig().sensor_range
@@ -616,20 +632,19 @@ def sighting_escape(scenario, result: dict, *, sensor_range: float | None = None
     j = min(gaps, key=gaps.get)
     o = scn.obstacles[j]
     out["obstacle"] = j
-    seen = [i for i, row in enumerate(rows) if _present(o, row[0]) and float(
-        np.hypot(*(o.position_at(row[0]) - row[1:3]))) - o.radius <= sensor_range]
-    if not seen:
+    k = next((i for i, row in enumerate(rows) if _present(o, row[0]) and float(
+        np.hypot(*(o.position_at(row[0]) - row[1:3]))) - o.radius <= sensor_range), None)
+    if k is None:
         return out
-    k = seen[0]
     out["sighted_at"] = float(rows[k, 0])
     out["speed_at_sighting"] = float(rows[k, 4])
     if disc_gap(scn, rows[k, 1:3], rows[k, 0]) < 0:  # it appeared on the robot: no escape
         out["escape"] = False
         return out
-    world = search_world(scn, margin=margin)
+    if world is None:
+        world = search_world(scn, margin=margin)
     k0 = int(round(rows[k, 0] / world.dt))
-    n_steps = int(math.floor(scn.time_limit / world.dt + 1e-6))
-    k_end = min(k0 + int(round(horizon_s / world.dt)), n_steps)
+    k_end = min(k0 + int(round(horizon_s / world.dt)), _last_step(scn, world.dt))
     status, _, _ = beam_search(world, tuple(rows[k, 1:6]), k0, k_end, world.true_obstacle_gap,
                                beam=int(beam), macro=int(macro), substeps=int(substeps),
                                rng=np.random.default_rng(seed))
