@@ -23,6 +23,7 @@ from jaxnav.sweep.gradient import (
     minibatch,
     outer_points,
     split_scenarios,
+    start_z,
     temperature_at,
 )
 
@@ -93,6 +94,10 @@ def test_gradient_config_defaults_and_keys():
     ("search.gradient.geometry_gradient", "some", "search.gradient.geometry_gradient"),
     ("search.gradient.init", "random", "search.gradient.init"),
     ("search.gradient.lr", 0.1, "search.gradient.lr"),
+    ("search.gradient.init", {"alpha": 0.5}, "search.gradient.init.alpha"),  # outside its range
+    ("search.gradient.init", {"gamma": 0.1}, "search.gradient.init.gamma"),  # not tuned
+    ("search.gradient.init", {"alfa": 0.1}, "search.gradient.init.alfa"),
+    ("search.gradient.init", {"alpha": "low"}, "search.gradient.init.alpha"),
     ("search.space.alpha", {"lo": 0.01, "hi": 0.3, "num": 4}, "search.space.alpha.num"),
     ("search.space.goal_tolerance", {"lo": 0.2, "hi": 0.5}, "search.space.goal_tolerance"),
     ("search.space.key_node_switch", {"lo": 0.4, "hi": 0.8}, "search.space.key_node_switch"),
@@ -106,6 +111,27 @@ def test_bad_gradient_config_names_the_key(path, value, field):
     with pytest.raises(ConfigError) as e:
         parse_sweep_config(base(**{path: value}), file="x.toml")
     assert e.value.field == field, str(e.value)
+
+
+def test_start_values_start_the_descent_there():
+    cfg = parse_sweep_config(base(**{"search.gradient.init": {"alpha": 0.2}}))
+    assert cfg.gradient.start_values() == {"alpha": 0.2}
+    assert cfg.to_dict()["search"]["gradient"]["init"] == {"alpha": 0.2}
+    assert cfg.config_hash() != parse_sweep_config(base()).config_hash()
+    reparam = Reparam.from_space(cfg.space)
+    start = {"alpha": 0.05, "delta": 0.2}  # the base values
+    x = reparam.values_np(start_z(cfg.gradient, reparam, start))
+    np.testing.assert_allclose(x, [0.2, 0.2], rtol=1e-5)  # alpha from init, delta from the base
+    x = reparam.values_np(start_z(parse_sweep_config(base()).gradient, reparam, start))
+    np.testing.assert_allclose(x, [0.05, 0.2], rtol=1e-5)
+    centre = start_z(parse_sweep_config(base(**{"search.gradient.init": "center"})).gradient,
+                     reparam, start)
+    np.testing.assert_array_equal(centre, [0.0, 0.0])
+    # a list dimension is an outer search, not a start
+    with pytest.raises(ConfigError) as e:
+        parse_sweep_config(base(**{"search.space.gamma": [0.1, 0.2],
+                                   "search.gradient.init": {"gamma": 0.1}}))
+    assert e.value.field == "search.gradient.init.gamma" and "outer search" in e.value.problem
 
 
 def test_gradient_table_only_with_method_gradient():

@@ -163,7 +163,11 @@ class GradientSpec:
     holdout_fraction: float = 0.25  # share of the scenarios held out for evaluation
     holdout_count: int | None = None  # or an exact number (overrides the fraction)
     seed: int = 0  # split and minibatches (default: search.seed)
-    init: str = "base"  # "base" | "center"
+    init: str | tuple[tuple[str, float], ...] = "base"  # "base" | "center" | start values
+
+    def start_values(self) -> dict[str, float]:
+        """The start values given as ``init = {name = value, ...}`` ({} for "base"/"center")."""
+        return {} if isinstance(self.init, str) else dict(self.init)
     clip_norm: float = 1.0  # per-episode gradient norm clip (unconstrained space); 0 = none
     gradient_decay: float = 0.95  # SoftOptions.gradient_decay
     geometry_gradient: str = "full"  # SoftOptions.geometry_gradient
@@ -175,7 +179,10 @@ class GradientSpec:
     max_soft_steps: int | None = None  # cap on the soft episode's scan length; None = time limit
 
     def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        if not isinstance(self.init, str):
+            d["init"] = dict(self.init)
+        return d
 
 
 @dataclass(frozen=True)
@@ -329,6 +336,7 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
                               file=file, field=f"params.{d.name}")
     if method == "gradient":
         _check_gradient_space(v, space, planner, astar_d)
+        _check_gradient_start(v, space, gradient)
 
     obj_t = data.get("objective", DEFAULT_OBJECTIVE)
     v.table(obj_t, "objective")
@@ -383,8 +391,18 @@ def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:
         v.choice(t["optimizer"], f"{key}.optimizer", GRADIENT_OPTIMIZERS)
         out["optimizer"] = t["optimizer"]
     if "init" in t:
-        v.choice(t["init"], f"{key}.init", GRADIENT_INITS)
-        out["init"] = t["init"]
+        init = t["init"]
+        if isinstance(init, dict):  # start values of tuned ranges; checked against the space later
+            for k, x in init.items():
+                if k not in PARAM_NAMES:
+                    v.fail(f"unknown parameter (known: {', '.join(PARAM_NAMES)})",
+                           f"{key}.init.{k}")
+            out["init"] = tuple((k, v.number(x, f"{key}.init.{k}")) for k, x in init.items())
+        else:
+            if not isinstance(init, str) or init not in GRADIENT_INITS:
+                v.fail(f"must be one of {', '.join(GRADIENT_INITS)} or a table of start values "
+                       f"{{alpha = 0.1, ...}}, got {init!r}", f"{key}.init")
+            out["init"] = init
     if "geometry_gradient" in t:
         from jaxnav.sim.soft import GEOMETRY_GRADIENTS
         v.choice(t["geometry_gradient"], f"{key}.geometry_gradient", GEOMETRY_GRADIENTS)
@@ -455,6 +473,20 @@ def _check_gradient_space(v: _Validator, space, planner: str, astar_d) -> None:
                    "which changes the path discretely: give a list of D values (an outer "
                    "search, paths planned once per D, the other ranges tuned by gradient for "
                    "each) or fix it in [params]", key)
+
+
+def _check_gradient_start(v: _Validator, space, gradient: GradientSpec) -> None:
+    """``init = {name = value}`` names only tuned ranges, each value inside its range."""
+    ranges = {d.name: d for d in space if d.is_range}
+    for name, x in gradient.start_values().items():
+        key = f"search.gradient.init.{name}"
+        d = ranges.get(name)
+        if d is None:
+            v.fail("a start value needs a range {lo, hi} in search.space to tune"
+                   + (" (it is a list there: an outer search)" if any(
+                       e.name == name for e in space) else ""), key)
+        if not d.lo <= x <= d.hi:
+            v.fail(f"must lie in the range [{d.lo}, {d.hi}], got {x}", key)
 
 
 def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:

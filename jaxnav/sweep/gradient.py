@@ -18,8 +18,10 @@ What a run does (:func:`run_gradient`, reached through :func:`jaxnav.sweep.run_s
    the same D, so the DWA's own use of D (its soft clearance margin) is the outer value too.
 3. **Parameterisation**: a tuned field with range ``[lo, hi]`` is ``lo + (hi - lo) sigmoid(z)``
    (``log = true``: ``exp`` of that in log space), so every step stays inside the bounds and z is
-   unconstrained. Start (``init``): the base value (``[params]`` or the default), moved inside
-   ``[5 %, 95 %]`` of the range so that the sigmoid is not flat, or the range's centre.
+   unconstrained. Start (``init``): the base value (``[params]`` or the default), the range's
+   centre (``"center"``), or the values of a table ``init = {alpha = 0.2, ...}`` (tuned ranges
+   only; the others start at their base), each moved inside ``[5 %, 95 %]`` of its range so
+   that the sigmoid is not flat.
 4. **Steps**: each takes a minibatch of ``batch_size`` training scenarios (drawn by ``(seed,
    outer, step)``, so a run is reproducible and resumable), runs the soft episodes
    (:func:`jaxnav.sim.soft.soft_episode`) at the step's temperature (geometric from
@@ -149,6 +151,16 @@ class Reparam:
         u = np.where(lg, np.log(np.maximum(x, 1e-300)), x)
         f = np.clip((u - lo) / (hi - lo), inside, 1.0 - inside)
         return np.log(f / (1.0 - f))
+
+
+def start_z(spec, reparam: Reparam, base: dict) -> np.ndarray:
+    """An outer point's starting z (float32): ``init = "center"`` the ranges' centres, else the
+    base values with ``init = {name = value}`` over them, each moved inside its range's
+    ``[5 %, 95 %]`` (:meth:`Reparam.to_z`)."""
+    if spec.init == "center":
+        return np.zeros(len(reparam.names), np.float32)
+    start = dict(base, **spec.start_values())
+    return reparam.to_z([start[n] for n in reparam.names]).astype(np.float32)
 
 
 def outer_points(space) -> list[dict]:
@@ -601,10 +613,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
         values = outers[o]
         base = dict(base0, **values)
         if meta["z"] is None:  # a fresh outer point
-            if spec.init == "center":
-                z = np.zeros(d, np.float32)
-            else:
-                z = reparam.to_z([base[n] for n in reparam.names]).astype(np.float32)
+            z = start_z(spec, reparam, base)
             opt_state = opt.init(jnp.asarray(z))
             s, best_o, bad, last_eval = 0, None, 0, None
         else:  # resumed right after the evaluation at (o, meta["step"])
@@ -786,4 +795,4 @@ def gradient_plots(log, reparam: Reparam, plot_dir, summary=None) -> list[Path]:
 
 __all__ = ["LOG", "LOG_COLUMNS", "Reparam", "evaluation_view", "gradient_plots",
            "load_gradient_log", "make_optimizer", "minibatch", "outer_points", "run_gradient",
-           "split_scenarios", "temperature_at"]
+           "split_scenarios", "start_z", "temperature_at"]
