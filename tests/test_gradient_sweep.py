@@ -22,6 +22,8 @@ from jaxnav.sweep.gradient import (
     load_gradient_log,
     minibatch,
     outer_points,
+    replaces_incumbent,
+    select_evaluation,
     split_scenarios,
     start_z,
     temperature_at,
@@ -346,6 +348,87 @@ def test_resume_after_an_interruption_gives_the_same_run(tiny):
     # resuming a finished run recomputes nothing
     again = run_sweep(cfg, out, resume=True, quiet=True, plots=False)
     assert again.episodes_run == 0 and again.best["params"] == bb["params"]
+
+
+def test_replacing_the_incumbent_needs_a_shown_gain():
+    rng = np.random.default_rng(0)
+    inc = rng.normal(size=200)
+    noise = rng.normal(scale=0.5, size=200)
+    noise -= noise.mean()
+    noisy = inc + 0.02 + noise  # mean gain 0.02, SE of the gain ~0.035
+    clear = inc + 0.2 + noise
+    assert replaces_incumbent(noisy, inc, 0.0) and not replaces_incumbent(noisy, inc, 2.0)
+    assert replaces_incumbent(clear, inc, 2.0)
+    assert not replaces_incumbent(inc, inc, 0.0)  # a tie keeps the incumbent
+    assert not replaces_incumbent(inc - 0.1, inc, 0.0)
+    # one scenario: any gain with min_gain_se = 0, none can be shown otherwise
+    assert replaces_incumbent([1.0], [0.0], 0.0) and not replaces_incumbent([1.0], [0.0], 1.0)
+    # by hand: gains 0.1, 0.3 -> mean 0.2, SE = std(ddof=1) / sqrt(2) = 0.1
+    assert replaces_incumbent([0.1, 0.3], [0.0, 0.0], 1.99)
+    assert not replaces_incumbent([0.1, 0.3], [0.0, 0.0], 2.01)
+
+
+def test_select_evaluation_walks_the_evaluations_in_order():
+    import pandas as pd
+    base_obj = np.array([0.0, 1.0, 0.0, 1.0])
+    rows = []
+    for pid, shift in enumerate([0.0, 0.05, -0.2, 0.05]):
+        noise = np.array([0.5, -0.5, 0.4, -0.4]) * (pid % 2)
+        for sid, x in enumerate(base_obj + shift + noise):
+            rows.append({"point_id": pid, "scenario_id": sid, "objective": x})
+    df = pd.DataFrame(rows).sample(frac=1.0, random_state=1)  # order of rows does not matter
+    means = df.groupby("point_id")["objective"].mean()
+    assert select_evaluation(df, 0.0) == int(means.idxmax()) == 1  # first of the tied best
+    assert select_evaluation(df, 2.0) == 0  # +0.05 with noise 0.45: not shown
+
+
+def test_a_gated_run_keeps_its_start_and_stops_on_patience(tiny):
+    """min_gain_se: the same descent (patience 0: the same rows), but best.json stays at the start
+    unless a gain is shown; with patience, unshown gains count as no improvement; resumable."""
+    root, _, _ = tiny
+    # an objective that differs between evaluations on the two held-out scenarios (the tiny
+    # run's episodes all time out, so its success/time/collision objective ties everywhere)
+    toml = TOML.replace("success = 1.0\ntravel_time = -0.01\ncollision = -1.0",
+                        "final_goal_distance = -1.0")
+    (root / "plain.toml").write_text(toml)
+    plain = run_sweep(root / "plain.toml", root / "plain", quiet=True, plots=False)
+    gated_toml = toml.replace("[search.gradient]\n", "[search.gradient]\nmin_gain_se = 100.0\n")
+    (root / "gated.toml").write_text(gated_toml)
+    gated = run_sweep(root / "gated.toml", root / "gated", quiet=True, plots=False)
+    a, b = load_results(root / "plain"), load_results(root / "gated")
+    for col in ("point_id", "scenario_id", "alpha", "delta", "reason", "steps", "objective"):
+        assert list(a[col]) == list(b[col]), col
+    means = a.groupby("point_id")["objective"].mean()
+    assert plain.best["point_id"] == int(means.idxmax()) != 0  # the ungated rule: the highest
+    assert gated.best["point_id"] == 0 and gated.best["held_out"]["step"] == 0
+    first = a[a["point_id"] == 0].iloc[0]
+    assert gated.best["params"]["alpha"] == pytest.approx(first["alpha"])
+    # the walk against paired t statistics computed here
+    obj = {p: g.sort_values("scenario_id")["objective"].to_numpy()
+           for p, g in a.groupby("point_id")}
+    t_stat = {p: np.mean(obj[p] - obj[0]) / (np.std(obj[p] - obj[0], ddof=1) / np.sqrt(2))
+              for p in (1, 2)}
+    k = float(np.mean(list(t_stat.values())))  # between the two when they differ
+    expect = 0
+    for p in (1, 2):
+        d = obj[p] - obj[expect]
+        if np.mean(d) > 0 and np.mean(d) > k * np.std(d, ddof=1) / np.sqrt(2):
+            expect = p
+    assert select_evaluation(a, k) == expect
+    # the default leaves the config (and its hash) as before the key existed
+    assert "min_gain_se" not in parse_sweep_config(base()).to_dict()["search"]["gradient"]
+    # patience 1: the evaluation at step 2 cannot show a gain over step 0, so the run stops
+    # there (without the gate it would go on: step 2 scores higher)
+    assert means[1] > means[0]
+    (root / "gated_patience.toml").write_text(gated_toml.replace("patience = 0", "patience = 1"))
+    out = root / "gated_patience"
+    with pytest.raises(KeyboardInterrupt):  # killed at the second evaluation, then resumed
+        run_sweep(root / "gated_patience.toml", out, quiet=True, plots=False,
+                  evaluator=_Interrupting(2))
+    stopped = run_sweep(root / "gated_patience.toml", out, resume=True, quiet=True, plots=False)
+    df = load_results(out)
+    assert list(df.groupby("point_id")["step"].first()) == [0, 2]
+    assert stopped.best["point_id"] == 0
 
 
 def test_outer_search_over_astar_d_plans_once_per_d(tiny):

@@ -177,11 +177,16 @@ class GradientSpec:
     goal_softness_m: float = 0.1
     clearance_margin_m: float = 0.1
     max_soft_steps: int | None = None  # cap on the soft episode's scan length; None = time limit
+    # a later hard evaluation replaces the incumbent only if its gain, paired by held-out
+    # scenario, exceeds this many standard errors (0: any gain, the first versions' rule)
+    min_gain_se: float = 0.0
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         if not isinstance(self.init, str):
             d["init"] = dict(self.init)
+        if not self.min_gain_se:  # absent at its default: configs (and hashes) as before it
+            del d["min_gain_se"]
         return d
 
 
@@ -413,13 +418,14 @@ def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:
             out[name] = v.int(t[name], f"{key}.{name}", lo=lo)
     positive = ("learning_rate", "contact_softness_m", "goal_softness_m")
     for name in positive + ("clip_norm", "progress_weight", "clearance_weight",
-                            "clearance_margin_m", "holdout_fraction", "gradient_decay"):
+                            "clearance_margin_m", "holdout_fraction", "gradient_decay",
+                            "min_gain_se"):
         if name not in t:
             continue
         x = v.number(t[name], f"{key}.{name}")
         if name in positive and x <= 0:
             v.fail(f"must be > 0, got {x}", f"{key}.{name}")
-        if name in ("clip_norm", "progress_weight", "clearance_weight") and x < 0:
+        if name in ("clip_norm", "progress_weight", "clearance_weight", "min_gain_se") and x < 0:
             v.fail(f"must be >= 0, got {x}", f"{key}.{name}")
         if name == "holdout_fraction" and not 0 < x < 1:
             v.fail(f"must lie in (0, 1), got {x}", f"{key}.{name}")

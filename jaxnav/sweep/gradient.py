@@ -37,7 +37,12 @@ What a run does (:func:`run_gradient`, reached through :func:`jaxnav.sweep.run_s
 5. **Evaluation**: at step 0 and every ``eval_every`` steps (and after the last), the *hard*
    planner (argmax DWA, the sweep's own evaluator, i.e. exactly what ``jaxnav simulate`` runs)
    drives every held-out scenario with the current parameters. The best evaluation so far is the
-   result; ``patience`` evaluations without improvement stop the outer point early.
+   result; ``patience`` evaluations without improvement stop the outer point early. With
+   ``min_gain_se > 0`` an evaluation counts as an improvement only if its gain over the
+   incumbent, paired by held-out scenario, exceeds that many standard errors
+   (:func:`replaces_incumbent`; the result is then :func:`select_evaluation` over all
+   evaluations in order): on a flat objective the plain rule keeps whichever noisy evaluation
+   came out highest, this one keeps the start unless the held-out data show a gain.
 
 **Store** (same folder layout as grid/random; ``jaxnav.sweep.load_results`` works unchanged):
 
@@ -151,6 +156,35 @@ class Reparam:
         u = np.where(lg, np.log(np.maximum(x, 1e-300)), x)
         f = np.clip((u - lo) / (hi - lo), inside, 1.0 - inside)
         return np.log(f / (1.0 - f))
+
+
+def replaces_incumbent(new, incumbent, min_gain_se: float) -> bool:
+    """Whether an evaluation with per-scenario objectives ``new`` replaces the one with
+    ``incumbent`` (the same held-out scenarios, in the same order): its mean gain is positive
+    and, when ``min_gain_se > 0``, above ``min_gain_se`` standard errors of the paired
+    differences (with fewer than two scenarios no gain can be shown then)."""
+    diff = np.asarray(new, np.float64) - np.asarray(incumbent, np.float64)
+    gain = float(np.mean(diff))
+    if not gain > 0:
+        return False
+    if min_gain_se <= 0:
+        return True
+    if len(diff) < 2:
+        return False
+    se = float(np.std(diff, ddof=1)) / math.sqrt(len(diff))
+    return gain > min_gain_se * se
+
+
+def select_evaluation(df, min_gain_se: float) -> int:
+    """The ``point_id`` of the evaluation a run returns, from its store rows ``df``: walking the
+    evaluations in order, each replaces the incumbent when :func:`replaces_incumbent` says so
+    (with ``min_gain_se = 0``: the first with the highest mean objective)."""
+    best, best_obj = None, None
+    for pid, g in df.sort_values(["point_id", "scenario_id"]).groupby("point_id", sort=True):
+        obj = g["objective"].to_numpy(np.float64)
+        if best is None or replaces_incumbent(obj, best_obj, min_gain_se):
+            best, best_obj = int(pid), obj
+    return best
 
 
 def start_z(spec, reparam: Reparam, base: dict) -> np.ndarray:
@@ -485,7 +519,12 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
     store.atomic_write_text(out / store.SUMMARY, summary.to_csv(index=False))
     log = load_gradient_log(out)
     state_meta = _final_counts(out)
-    best = best_point(summary, method="gradient", config_hash=chash)
+    if cfg.gradient.min_gain_se > 0:
+        chosen = select_evaluation(df, cfg.gradient.min_gain_se)
+        best = best_point(summary[summary["point_id"] == chosen], method="gradient",
+                          config_hash=chash)
+    else:
+        best = best_point(summary, method="gradient", config_hash=chash)
     pid = best["point_id"]
     rows = df[df["point_id"] == pid]
     srow = summary[summary["point_id"] == pid].iloc[0]
@@ -549,6 +588,12 @@ def _final_counts(out: Path) -> dict:
     except _UNREADABLE_CHECKPOINT as e:
         raise ConfigError(f"unreadable gradient checkpoint ({type(e).__name__}: {e})",
                           file=p) from None
+
+
+def _evaluation_objectives(out: Path, pid: int) -> np.ndarray:
+    """Per-scenario objectives of evaluation ``pid`` (its chunk), by scenario id."""
+    t = store.read_chunk(out, pid).sort_values("scenario_id")
+    return t["objective"].to_numpy(np.float64)
 
 
 def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, holdout, quiet,
@@ -616,10 +661,14 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             z = start_z(spec, reparam, base)
             opt_state = opt.init(jnp.asarray(z))
             s, best_o, bad, last_eval = 0, None, 0, None
+            best_vals = None
         else:  # resumed right after the evaluation at (o, meta["step"])
             z = np.asarray(meta["z"], np.float32)
             s, best_o, bad = int(meta["step"]), meta["best"], int(meta["bad"])
             last_eval = meta["last_eval"]
+            best_vals = None
+            if meta.get("best_pid") is not None:
+                best_vals = _evaluation_objectives(out, int(meta["best_pid"]))
 
         # ---- training data for this outer point: global paths planned once for its D
         D = plan_key(view, base["safety_distance"])
@@ -673,8 +722,13 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
                 obj = float(np.mean(cols["objective"]))
                 succ = float(np.mean(np.asarray(metrics["success"], float)))
                 last_eval = [s, pid, obj, succ]
-                if best_o is None or obj > best_o:
-                    best_o, bad = obj, 0
+                # by scenario id, as _evaluation_objectives reads them back on resume
+                vals = np.asarray(cols["objective"], np.float64)[np.argsort(holdout,
+                                                                            kind="stable")]
+                if best_o is None or (replaces_incumbent(vals, best_vals, spec.min_gain_se)
+                                      if best_vals is not None else obj > best_o):
+                    best_o, best_vals, bad = obj, vals, 0
+                    meta["best_pid"] = pid
                 else:
                     bad += 1
                 shown = ", ".join(f"{n}={v:.4g}" for n, v in zip(reparam.names, x))
@@ -728,7 +782,8 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
                         f"{float(np.median(snr)):.2g} over {len(snr)} steps), so the descent "
                         "was close to a random walk; a larger batch_size or a higher "
                         "temperature gives a steadier direction")
-        meta.update(outer_id=o + 1, step=0, z=None, best=None, bad=0, last_eval=None)
+        meta.update(outer_id=o + 1, step=0, z=None, best=None, bad=0, last_eval=None,
+                    best_pid=None)
         checkpoint()
     checkpoint()
     return episodes_run, chunks_run
@@ -795,4 +850,5 @@ def gradient_plots(log, reparam: Reparam, plot_dir, summary=None) -> list[Path]:
 
 __all__ = ["LOG", "LOG_COLUMNS", "Reparam", "evaluation_view", "gradient_plots",
            "load_gradient_log", "make_optimizer", "minibatch", "outer_points", "run_gradient",
-           "split_scenarios", "start_z", "temperature_at"]
+           "replaces_incumbent", "select_evaluation", "split_scenarios", "start_z",
+           "temperature_at"]
