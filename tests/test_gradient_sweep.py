@@ -100,6 +100,11 @@ def test_gradient_config_defaults_and_keys():
     ("search.gradient.init", {"gamma": 0.1}, "search.gradient.init.gamma"),  # not tuned
     ("search.gradient.init", {"alfa": 0.1}, "search.gradient.init.alfa"),
     ("search.gradient.init", {"alpha": "low"}, "search.gradient.init.alpha"),
+    ("search.gradient.init", {}, "search.gradient.init"),
+    ("search.gradient.init", 3, "search.gradient.init"),
+    ("search.gradient.min_gain_se", -1.0, "search.gradient.min_gain_se"),
+    ("search.gradient.min_gain_se", "2", "search.gradient.min_gain_se"),
+    ("search.gradient.min_gain_se", math.nan, "search.gradient.min_gain_se"),
     ("search.space.alpha", {"lo": 0.01, "hi": 0.3, "num": 4}, "search.space.alpha.num"),
     ("search.space.goal_tolerance", {"lo": 0.2, "hi": 0.5}, "search.space.goal_tolerance"),
     ("search.space.key_node_switch", {"lo": 0.4, "hi": 0.8}, "search.space.key_node_switch"),
@@ -118,6 +123,9 @@ def test_bad_gradient_config_names_the_key(path, value, field):
 def test_start_values_start_the_descent_there():
     cfg = parse_sweep_config(base(**{"search.gradient.init": {"alpha": 0.2}}))
     assert cfg.gradient.start_values() == {"alpha": 0.2}
+    # the order of the keys does not matter
+    assert (parse_sweep_config(base(**{"search.gradient.init": {"delta": 0.1, "alpha": 0.2}}))
+            == parse_sweep_config(base(**{"search.gradient.init": {"alpha": 0.2, "delta": 0.1}})))
     assert cfg.to_dict()["search"]["gradient"]["init"] == {"alpha": 0.2}
     assert cfg.config_hash() != parse_sweep_config(base()).config_hash()
     reparam = Reparam.from_space(cfg.space)
@@ -360,6 +368,7 @@ def test_replacing_the_incumbent_needs_a_shown_gain():
     assert replaces_incumbent(noisy, inc, 0.0) and not replaces_incumbent(noisy, inc, 2.0)
     assert replaces_incumbent(clear, inc, 2.0)
     assert not replaces_incumbent(inc, inc, 0.0)  # a tie keeps the incumbent
+    assert not replaces_incumbent([1.0, 0.0], [0.0, 1.0], 0.0)  # equal means, other scenarios
     assert not replaces_incumbent(inc - 0.1, inc, 0.0)
     # one scenario: any gain with min_gain_se = 0, none can be shown otherwise
     assert replaces_incumbent([1.0], [0.0], 0.0) and not replaces_incumbent([1.0], [0.0], 1.0)
@@ -414,6 +423,7 @@ def test_a_gated_run_keeps_its_start_and_stops_on_patience(tiny):
         d = obj[p] - obj[expect]
         if np.mean(d) > 0 and np.mean(d) > k * np.std(d, ddof=1) / np.sqrt(2):
             expect = p
+    assert expect == 2  # these data: step 2 (point 1) shows less gain over step 0 than step 4
     assert select_evaluation(a, k) == expect
     # the default leaves the config (and its hash) as before the key existed
     assert "min_gain_se" not in parse_sweep_config(base()).to_dict()["search"]["gradient"]

@@ -75,7 +75,7 @@ METHODS = ("grid", "random", "gradient")
 #: Optimisers ``[search.gradient] optimizer`` may name (optax functions of the same name).
 GRADIENT_OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop")
 #: How the gradient search starts: the base value of each tuned field ([params] or the default,
-#: moved inside its range if need be) or the centre of its range.
+#: moved inside its range if need be) or the centre of its range; or a table of start values.
 GRADIENT_INITS = ("base", "center")
 #: Fields a gradient search may not tune continuously: they get no useful gradient
 #: (``key_node_switch`` switches discretely) or tuning them would redefine success
@@ -163,11 +163,8 @@ class GradientSpec:
     holdout_fraction: float = 0.25  # share of the scenarios held out for evaluation
     holdout_count: int | None = None  # or an exact number (overrides the fraction)
     seed: int = 0  # split and minibatches (default: search.seed)
-    init: str | tuple[tuple[str, float], ...] = "base"  # "base" | "center" | start values
-
-    def start_values(self) -> dict[str, float]:
-        """The start values given as ``init = {name = value, ...}`` ({} for "base"/"center")."""
-        return {} if isinstance(self.init, str) else dict(self.init)
+    # "base" | "center" | start values ((name, value) pairs sorted by name)
+    init: str | tuple[tuple[str, float], ...] = "base"
     clip_norm: float = 1.0  # per-episode gradient norm clip (unconstrained space); 0 = none
     gradient_decay: float = 0.95  # SoftOptions.gradient_decay
     geometry_gradient: str = "full"  # SoftOptions.geometry_gradient
@@ -178,8 +175,12 @@ class GradientSpec:
     clearance_margin_m: float = 0.1
     max_soft_steps: int | None = None  # cap on the soft episode's scan length; None = time limit
     # a later hard evaluation replaces the incumbent only if its gain, paired by held-out
-    # scenario, exceeds this many standard errors (0: any gain, the first versions' rule)
+    # scenario, exceeds this many standard errors (0: a higher mean, the first versions' rule)
     min_gain_se: float = 0.0
+
+    def start_values(self) -> dict[str, float]:
+        """The start values given as ``init = {name = value, ...}`` ({} for "base"/"center")."""
+        return {} if isinstance(self.init, str) else dict(self.init)
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -398,11 +399,15 @@ def _parse_gradient(v: _Validator, t, default_seed: int) -> GradientSpec:
     if "init" in t:
         init = t["init"]
         if isinstance(init, dict):  # start values of tuned ranges; checked against the space later
+            if not init:
+                v.fail('an empty table: give start values {alpha = 0.1, ...} or leave init out '
+                       '("base")', f"{key}.init")
             for k, x in init.items():
                 if k not in PARAM_NAMES:
                     v.fail(f"unknown parameter (known: {', '.join(PARAM_NAMES)})",
                            f"{key}.init.{k}")
-            out["init"] = tuple((k, v.number(x, f"{key}.init.{k}")) for k, x in init.items())
+            out["init"] = tuple(sorted((k, v.number(x, f"{key}.init.{k}"))
+                                       for k, x in init.items()))
         else:
             if not isinstance(init, str) or init not in GRADIENT_INITS:
                 v.fail(f"must be one of {', '.join(GRADIENT_INITS)} or a table of start values "

@@ -42,7 +42,10 @@ What a run does (:func:`run_gradient`, reached through :func:`jaxnav.sweep.run_s
    incumbent, paired by held-out scenario, exceeds that many standard errors
    (:func:`replaces_incumbent`; the result is then :func:`select_evaluation` over all
    evaluations in order): on a flat objective the plain rule keeps whichever noisy evaluation
-   came out highest, this one keeps the start unless the held-out data show a gain.
+   came out highest, this one keeps the start unless the held-out data show a gain. Patience
+   compares within an outer point; the result walks all evaluations, so with several outer
+   points a later one wins only by a shown gain over the incumbent reached before it (the
+   order of the list values matters then).
 
 **Store** (same folder layout as grid/random; ``jaxnav.sweep.load_results`` works unchanged):
 
@@ -50,7 +53,8 @@ What a run does (:func:`run_gradient`, reached through :func:`jaxnav.sweep.run_s
   with the usual columns (``point_id`` = the evaluation's index, parameters, metrics,
   ``objective``) plus ``outer_id`` and ``step``;
 - ``summary.csv``: one row per evaluation (per-point summary, as for other methods);
-- ``best.json``: the best evaluation (``jaxnav simulate --params`` reads it), with
+- ``best.json``: the best evaluation (with ``min_gain_se``: the one :func:`select_evaluation`
+  returns; ``jaxnav simulate --params`` reads it), with
   ``episodes_evaluated`` = every episode simulated, soft (training) and hard (evaluation), and
   ``held_out``: the held-out scenarios and the figures measured on them;
 - ``gradient_log.parquet``: one row per optimisation step, :data:`LOG_COLUMNS`;
@@ -163,12 +167,14 @@ def replaces_incumbent(new, incumbent, min_gain_se: float) -> bool:
     ``incumbent`` (the same held-out scenarios, in the same order): its mean gain is positive
     and, when ``min_gain_se > 0``, above ``min_gain_se`` standard errors of the paired
     differences (with fewer than two scenarios no gain can be shown then)."""
-    diff = np.asarray(new, np.float64) - np.asarray(incumbent, np.float64)
+    new = np.asarray(new, np.float64)
+    incumbent = np.asarray(incumbent, np.float64)
+    if min_gain_se <= 0:  # a higher mean (compared as means, so ties stay ties)
+        return bool(np.mean(new) > np.mean(incumbent))
+    diff = new - incumbent
     gain = float(np.mean(diff))
     if not gain > 0:
         return False
-    if min_gain_se <= 0:
-        return True
     if len(diff) < 2:
         return False
     se = float(np.std(diff, ddof=1)) / math.sqrt(len(diff))
@@ -177,8 +183,9 @@ def replaces_incumbent(new, incumbent, min_gain_se: float) -> bool:
 
 def select_evaluation(df, min_gain_se: float) -> int:
     """The ``point_id`` of the evaluation a run returns, from its store rows ``df``: walking the
-    evaluations in order, each replaces the incumbent when :func:`replaces_incumbent` says so
-    (with ``min_gain_se = 0``: the first with the highest mean objective)."""
+    evaluations in order (all outer points, in their order: the start is the first outer
+    point's step 0), each replaces the incumbent when :func:`replaces_incumbent` says so (with
+    ``min_gain_se = 0``: the first with the highest mean objective)."""
     best, best_obj = None, None
     for pid, g in df.sort_values(["point_id", "scenario_id"]).groupby("point_id", sort=True):
         obj = g["objective"].to_numpy(np.float64)
@@ -602,7 +609,8 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
 
     The checkpoint (``gradient_state.npz``) is written right after every evaluation: the outer
     point, the step, z and the optimiser state *before* that step's update, the best held-out
-    objective of the outer point and the patience count. A resumed run restarts there: it drops
+    objective of the outer point, its evaluation (``best_pid``; with ``min_gain_se`` its rows
+    are reread from that chunk) and the patience count. A resumed run restarts there: it drops
     the chunks and log rows written after it and redoes them (minibatches depend on (seed,
     outer, step) only). Returns (episodes simulated by this call, chunks written by this call).
     """
@@ -725,8 +733,9 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
                 # by scenario id, as _evaluation_objectives reads them back on resume
                 vals = np.asarray(cols["objective"], np.float64)[np.argsort(holdout,
                                                                             kind="stable")]
+                gated = spec.min_gain_se > 0 and best_vals is not None
                 if best_o is None or (replaces_incumbent(vals, best_vals, spec.min_gain_se)
-                                      if best_vals is not None else obj > best_o):
+                                      if gated else obj > best_o):
                     best_o, best_vals, bad = obj, vals, 0
                     meta["best_pid"] = pid
                 else:
