@@ -173,9 +173,7 @@ def replaces_incumbent(new, incumbent, min_gain_se: float) -> bool:
         return bool(np.mean(new) > np.mean(incumbent))
     diff = new - incumbent
     gain = float(np.mean(diff))
-    if not gain > 0:
-        return False
-    if len(diff) < 2:
+    if not gain > 0 or len(diff) < 2:
         return False
     se = float(np.std(diff, ddof=1)) / math.sqrt(len(diff))
     return gain > min_gain_se * se
@@ -656,6 +654,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             store.chunk_path(out, k).unlink()
     episodes_run = chunks_run = 0
     n_hold = len(holdout)
+    gate = spec.min_gain_se > 0  # paired held-out gains decide improvements (patience)
 
     def checkpoint():
         _write_log(out, log_rows)
@@ -675,7 +674,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
             s, best_o, bad = int(meta["step"]), meta["best"], int(meta["bad"])
             last_eval = meta["last_eval"]
             best_vals = None
-            if meta.get("best_pid") is not None:
+            if gate and meta.get("best_pid") is not None:
                 best_vals = _evaluation_objectives(out, int(meta["best_pid"]))
 
         # ---- training data for this outer point: global paths planned once for its D
@@ -730,12 +729,11 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
                 obj = float(np.mean(cols["objective"]))
                 succ = float(np.mean(np.asarray(metrics["success"], float)))
                 last_eval = [s, pid, obj, succ]
-                # by scenario id, as _evaluation_objectives reads them back on resume
-                vals = np.asarray(cols["objective"], np.float64)[np.argsort(holdout,
-                                                                            kind="stable")]
-                gated = spec.min_gain_se > 0 and best_vals is not None
+                # the gate's rows by scenario id, as _evaluation_objectives reads them back
+                vals = (np.asarray(cols["objective"], np.float64)[np.argsort(holdout)]
+                        if gate else None)
                 if best_o is None or (replaces_incumbent(vals, best_vals, spec.min_gain_se)
-                                      if gated else obj > best_o):
+                                      if gate else obj > best_o):
                     best_o, best_vals, bad = obj, vals, 0
                     meta["best_pid"] = pid
                 else:
