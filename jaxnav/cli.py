@@ -21,7 +21,8 @@ class UsageError(JaxnavError):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, no usage dump
-        raise UsageError(f"{self.prog}: {message} (see --help)")
+        where = self.prog.removeprefix("jaxnav").strip()  # the sub-command (main adds "jaxnav")
+        raise UsageError(f"{where + ': ' if where else ''}{message} (see --help)")
 
 
 def _cell(text: str, field: str) -> tuple[int, int]:
@@ -71,6 +72,7 @@ def plan_summary(res) -> dict:
     return {
         "found": bool(res.found),
         "length": res.length, "raw_length": res.raw_length, "expanded": res.expanded,
+        "expanded_cells": res.expanded_cells,  # the paper's search space (expanded: states)
         "turns": res.turns, "turn_angle_deg": res.turn_angle_deg,
         "min_clearance": res.min_clearance, "plan_time_s": res.plan_time_s,
         "cells": res.cells, "key_nodes": res.key_nodes,
@@ -206,6 +208,13 @@ def cmd_generate(args) -> int:
     for i, g in enumerate(grids):
         save_map(g, out / f"{args.kind}_{args.seed}_{i:05d}.{args.format}")
     print(f"wrote {len(grids)} {args.kind} maps to {out}/", file=sys.stderr)
+    cell = {g.resolution for g in grids}
+    if args.format in ("map", "npy") and cell != {1.0}:
+        # .map and .npy store no cell size: loaded as they are, the cells are 1 m
+        res = ", ".join(f"{r:g}" for r in sorted(cell))
+        print(f"note: .{args.format} files store no cell size; these cells are {res} m: load "
+              f"them with resolution={res} (jaxnav.load_map), or write --format yaml, which "
+              "keeps it", file=sys.stderr)
     return 0
 
 

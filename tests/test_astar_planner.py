@@ -211,3 +211,24 @@ def test_improved_expands_fewer_nodes_than_traditional_on_paper_maps():
                 imp.append(i.expanded)
     assert len(trad) >= 15
     assert np.mean(imp) < np.mean(trad)
+
+
+def test_kernels_are_loaded_before_the_timed_query(monkeypatch):
+    """The first query of a kernel variant runs that variant once on a small free grid first
+    (untimed: numba's compile or cache load stays out of plan_time_s); the answer is the
+    query's own, unchanged, and each variant is loaded once per process."""
+    from jaxnav.astar import planner
+    monkeypatch.setattr(planner, "_LOADED", set())
+    calls = []
+    real = planner._plan_checked
+    monkeypatch.setattr(planner, "_plan_checked",
+                        lambda grid, *a, **k: calls.append(grid.shape) or real(grid, *a, **k))
+    grid = random_grid(3)
+    first = plan(grid, (0, 0), (39, 29), AStarConfig.improved())
+    assert calls == [(16, 16), grid.shape]  # the small grid, then the query
+    again = plan(grid, (0, 0), (39, 29), AStarConfig.improved())
+    assert calls[2:] == [grid.shape]  # loaded once
+    np.testing.assert_array_equal(first.cells, again.cells)
+    assert (first.length, first.expanded) == (again.length, again.expanded)
+    plan_many(grid, [(0, 0)] * 3, [(39, 29)] * 3, AStarConfig.traditional(), workers=2)
+    assert calls[3:] == [(16, 16)] + [grid.shape] * 3  # a new variant: loaded once, then 3 queries

@@ -28,6 +28,7 @@ def test_plan_json_fields(tmp_path, capsys):
     assert [d["planner"] for d in lines] == ["traditional", "improved"]
     for d in lines:
         assert d["found"] and d["cells"][0] == [0, 1] and d["cells"][-1] == [4, 1]
+        assert 0 < d["expanded_cells"] <= d["expanded"]
         assert d["key_nodes"][0] == [0.5, 1.5] and d["key_nodes"][-1] == [4.5, 1.5]
     assert (tmp_path / "p.png").stat().st_size > 1000
 
@@ -85,6 +86,24 @@ def test_generate_maps_reproducible(tmp_path):
     b = sorted((tmp_path / "b").iterdir())
     assert len(a) == 3 and [p.read_text() for p in a] == [p.read_text() for p in b]
     assert main(["generate", "--kind", "uniform", "--count", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_generate_says_when_a_map_format_drops_the_cell_size(tmp_path, capsys):
+    from jaxnav.maps import load_map
+    assert main(["generate", "--kind", "warehouse", "--count", "1", "--out",
+                 str(tmp_path / "m")]) == 0
+    err = capsys.readouterr().err
+    assert "store no cell size; these cells are 0.25 m" in err and "--format yaml" in err
+    (m,) = (tmp_path / "m").iterdir()
+    assert load_map(m).resolution == 1.0 and load_map(m, resolution=0.25).resolution == 0.25
+    assert main(["generate", "--kind", "warehouse", "--count", "1", "--format", "yaml",
+                 "--out", str(tmp_path / "y")]) == 0
+    assert "cell size" not in capsys.readouterr().err  # yaml keeps it
+    (y,) = (tmp_path / "y").glob("*.yaml")
+    assert load_map(y).resolution == 0.25
+    assert main(["generate", "--kind", "uniform", "--count", "1", "--out",
+                 str(tmp_path / "u")]) == 0
+    assert "cell size" not in capsys.readouterr().err  # 1 m cells: nothing lost
 
 
 def test_generate_options_reach_the_generator(tmp_path):

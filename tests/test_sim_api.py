@@ -49,6 +49,21 @@ def test_result_keys_and_json(results):
         assert r["reason"] in ("goal", "collision", "timeout", "no_path")
         assert r["success"] == (r["reason"] == "goal")
         assert r["collision"] == (r["reason"] == "collision")
+    # float32 parameters are reported as written: the default tolerance 0.3, not 0.30000001
+    assert res[0]["goal_tolerance"] == 0.3
+    m = res[0]["plan_margin"]  # D as written (its float32 would print 0.30000001...)
+    assert m is not None and m == float(str(np.float32(m)))
+
+
+def test_params_are_reported_as_written():
+    from jaxnav.dwa.types import DWAParams, decimal_float32
+    p = DWAParams.default(alpha=0.07, safety_distance=0.45)
+    d = p.to_decimal_dict()
+    assert d["alpha"] == 0.07 and d["safety_distance"] == 0.45 and d["goal_tolerance"] == 0.3
+    assert p.to_dict()["alpha"] == float(np.float32(0.07)) != 0.07  # the exact float32
+    # the decimal rounds back to the same float32, for every field
+    assert all(np.float32(d[k]) == np.float32(v) for k, v in p.to_dict().items())
+    assert decimal_float32(1 / 3) == 0.33333334
 
 
 def test_free_corridor_result(results):

@@ -47,7 +47,8 @@ class PlanResult(NamedTuple):
     turns: int  # vertices of the final path with heading change > 1e-6 rad
     turn_angle_deg: float  # degrees, sum of |heading change| over the final path
     min_clearance: float  # m, final path to the nearest blocked cell square (outside = blocked)
-    plan_time_s: float  # s, wall time of search + smoothing (eq. 2 weight included)
+    plan_time_s: float  # s, wall time of search + smoothing (eq. 2 weight included; the
+    #                     kernels are compiled or loaded beforehand, untimed)
     config: AStarConfig
     expanded_cells: int = 0  # distinct grid cells expanded (= expanded without headings); the
     #                          paper's "search space" (Fig. 6 grey cells)
@@ -118,6 +119,23 @@ def _start_dir(start_heading) -> int:
 
 
 # ----------------------------------------------------------------------------- plan
+_LOADED: set = set()  # kernel variants run once in this process (see _load_kernels)
+
+
+def _load_kernels(grid, config: AStarConfig, record_expanded: bool) -> None:
+    """Run the variant of the compiled kernels that ``config`` uses once, untimed, on a small
+    free grid: numba compiles, or loads from its cache, each variant on its first call (about
+    0.6 s), which would otherwise show in the first query's ``plan_time_s``."""
+    from jaxnav.grid import Grid
+    key = (config.adaptive_weight, config.turn_radius_for(grid.resolution) is None,
+           config.smoothing, bool(record_expanded))
+    if key in _LOADED:
+        return
+    small = Grid(np.zeros((16, 16), dtype=bool), grid.resolution)
+    _plan_checked(small, (1, 1), (14, 14), config, -1, record_expanded)
+    _LOADED.add(key)
+
+
 def _plan_checked(grid, start, goal, config: AStarConfig, start_dir: int,
                   record_expanded: bool) -> PlanResult:
     """``plan`` after validation (start/goal free cells, config checked against the grid)."""
@@ -174,7 +192,9 @@ def plan(grid, start, goal, config: AStarConfig | None = None, *, start_heading=
     _check_config(grid, config)
     s = _cell(grid, start, "start")
     g = _cell(grid, goal, "goal")
-    return _plan_checked(grid, s, g, config, _start_dir(start_heading), record_expanded)
+    d = _start_dir(start_heading)
+    _load_kernels(grid, config, record_expanded)
+    return _plan_checked(grid, s, g, config, d, record_expanded)
 
 
 def default_workers() -> int:
@@ -241,6 +261,9 @@ def plan_many(grids_or_grid, starts, goals, config: AStarConfig | None = None,
     workers = int(workers)
     if workers < 1:
         raise ConfigError(f"must be >= 1, got {workers}", field="workers")
+
+    for grid in {j[0].resolution: j[0] for j in jobs}.values():  # the variant per cell size
+        _load_kernels(grid, config, record_expanded)
 
     def run(idx):
         return [_plan_checked(jobs[i][0], jobs[i][1], jobs[i][2], config, jobs[i][3],

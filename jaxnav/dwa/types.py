@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxnav.errors import ConfigError
 
@@ -29,6 +30,11 @@ _DEFAULTS = dict(alpha=0.05, delta=0.2, gamma=0.1, safety_distance=0.15, density
 
 #: Largest value any DWAParams field may take (the step computes in float32).
 PARAM_MAX = 1.0e6
+
+
+def decimal_float32(x) -> float:
+    """The shortest decimal that rounds to ``float32(x)``, as a Python float."""
+    return float(str(np.float32(x)))
 
 
 class DWAParams(NamedTuple):
@@ -123,7 +129,13 @@ class DWAParams(NamedTuple):
         return cls(**{k: jnp.float32(v) for k, v in out.items()})
 
     def to_dict(self) -> dict:
+        """The float32 values exactly, as Python floats (0.3 comes back as 0.30000001192...)."""
         return {k: float(v) for k, v in self._asdict().items()}
+
+    def to_decimal_dict(self) -> dict:
+        """Each value as the shortest decimal that rounds to its float32 (0.3 stays 0.3): what
+        results and files report, so that they show the parameters as they were written."""
+        return {k: decimal_float32(v) for k, v in self._asdict().items()}
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxnav.dwa.types import DWAConfig, DWAParams
+from jaxnav.dwa.types import DWAConfig, DWAParams, decimal_float32
 from jaxnav.errors import ConfigError
 from jaxnav.sim.episode import (
     REASONS,
@@ -268,7 +268,8 @@ def _astar_plans(scenarios, astar_config, params, configs) -> list[GlobalPlan]:
     out = []
     for s, res, m in zip(scenarios, results, used):
         plan = _global_plan(s.grid, res if res is not None else _NotFound(), wall)
-        plan.metrics["plan_margin"] = m
+        # as written (the soft margin D is a float32 parameter)
+        plan.metrics["plan_margin"] = m if m is None else decimal_float32(m)
         out.append(plan)
     return out
 
@@ -663,7 +664,8 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
 
 
 def _tolerance(s: Scenario, p: DWAParams) -> float:
-    return float(s.goal_tolerance if s.goal_tolerance is not None else p.goal_tolerance)
+    return float(s.goal_tolerance) if s.goal_tolerance is not None \
+        else decimal_float32(p.goal_tolerance)
 
 
 def _common(s, i, planner, p, cfg, pl: GlobalPlan):
@@ -709,7 +711,7 @@ def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
         "min_static_clearance": static, "min_obstacle_clearance": obst,
         "final_goal_distance": float(np.hypot(s.start[0] - s.goal[0], s.start[1] - s.goal[1])),
         "plan_time_s": pl.plan_time_s, "sim_time_s": 0.0, **pl.metrics,
-        "params": p.to_dict(),
+        "params": p.to_decimal_dict(),
     })
     return r
 
@@ -740,6 +742,6 @@ def _result(s, i, planner, p, cfg, pl, out, e, keep_trajectory, share):
         "min_obstacle_clearance": obst if np.isfinite(obst) else None,
         "final_goal_distance": f("final_goal_distance"),
         "plan_time_s": pl.plan_time_s, "sim_time_s": share, **pl.metrics,
-        "params": p.to_dict(),
+        "params": p.to_decimal_dict(),
     })
     return r

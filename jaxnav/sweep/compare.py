@@ -178,7 +178,7 @@ def baseline_params(cfg: dict, which: str) -> dict:
     from jaxnav.dwa.types import DWAParams
     if which == "paper":
         p = DWAParams.paper() if hasattr(DWAParams, "paper") else DWAParams.default()
-        return {k: float(str(np.float32(v))) for k, v in p.to_dict().items()}
+        return p.to_decimal_dict()
     # the base of any of the sweeps: default + [params]
     first = next(iter(cfg["methods"]))
     return dict(_method_config(cfg, first).base_params)

@@ -54,8 +54,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from jaxnav.dwa.types import DWAParams
 from jaxnav.errors import ConfigError
 
@@ -326,8 +324,7 @@ def parse_sweep_config(data: dict, *, file=None, base_dir=None) -> SweepConfig:
 
     params_t = data.get("params", {})
     v.table(params_t, "params")
-    # DWAParams stores float32; its shortest float32 repr gives back the decimal default (0.1)
-    base = {k: float(str(np.float32(x))) for k, x in DWAParams.default().to_dict().items()}
+    base = DWAParams.default().to_decimal_dict()  # the decimal defaults (0.1, not 0.1000000015)
     for k, x in params_t.items():
         if k not in base:
             raise ConfigError(f"unknown parameter (known: {', '.join(PARAM_NAMES)})",
