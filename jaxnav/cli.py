@@ -126,6 +126,8 @@ def cmd_scen(args) -> int:
     if not (np.isfinite(args.tolerance) and args.tolerance >= 0):
         raise ConfigError(f"must be a finite number >= 0, got {args.tolerance}",
                           field="--tolerance")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"must be >= 1, got {args.workers}", field="--workers")
     grid = load_map(args.map)
     tasks = load_scen(args.scen)
     if args.limit is not None:
@@ -166,6 +168,16 @@ def cmd_scen(args) -> int:
 
 
 # ---------------------------------------------------------------------------------- generate
+def _refuse_overwrite(out: Path, names: list[str], force: bool) -> None:
+    """Refuse to overwrite files an earlier run wrote (a folder of mixed runs), unless
+    ``--force``."""
+    there = [n for n in names if (out / n).exists()]
+    if there and not force:
+        more = f" and {len(there) - 1} more" if len(there) > 1 else ""
+        raise ConfigError(f"already holds {there[0]}{more}: choose another --out, remove them, "
+                          "or pass --force to overwrite", file=str(out))
+
+
 def cmd_generate(args) -> int:
     from jaxnav.maps import generate, save_map
     if args.count < 1:
@@ -197,16 +209,22 @@ def cmd_generate(args) -> int:
     if args.kind == "uniform":  # the command's defaults (not the generator's)
         params = {"width": 50, "height": 50, "density": 0.25, **params}
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    # Generated in memory first: a refused option leaves no folder behind.
     if args.scenarios and args.kind in ("warehouse", "uniform"):
         from jaxnav.sim.generator import generate_scenarios, write_scenarios
         scenarios = generate_scenarios(args.kind, args.count, args.seed, **params)
+        _refuse_overwrite(out, [f"{s.name or f'scenario_{i:05d}'}.json"
+                                for i, s in enumerate(scenarios)], args.force)
         paths = write_scenarios(scenarios, out)
         print(f"wrote {len(paths)} scenarios to {out}/", file=sys.stderr)
         return 0
     grids = generate(args.kind, args.count, args.seed, **params)
-    for i, g in enumerate(grids):
-        save_map(g, out / f"{args.kind}_{args.seed}_{i:05d}.{args.format}")
+    names = [f"{args.kind}_{args.seed}_{i:05d}.{args.format}" for i in range(len(grids))]
+    _refuse_overwrite(out, names + [n.rsplit(".", 1)[0] + ".pgm" for n in names
+                                    if args.format == "yaml"], args.force)
+    out.mkdir(parents=True, exist_ok=True)
+    for g, name in zip(grids, names):
+        save_map(g, out / name)
     print(f"wrote {len(grids)} {args.kind} maps to {out}/", file=sys.stderr)
     cell = {g.resolution for g in grids}
     if args.format in ("map", "npy") and cell != {1.0}:
@@ -271,7 +289,11 @@ def cmd_simulate(args) -> int:
                 plot_episode(r, s, _numbered(args.plot, i, n))
             if args.gif is not None:
                 animate_episode(r, s, _numbered(args.gif, i, n))
-        print(f"figures written: {args.plot or ''} {args.gif or ''}".rstrip(), file=sys.stderr)
+        written = [str(_numbered(p, i, n)) for p in (args.plot, args.gif) if p is not None
+                   for i in ((0, n - 1) if n > 1 else (0,))]
+        shown = " ... ".join(written) if n > 1 else " ".join(written)
+        print(f"figures written: {shown}" + (f" ({n} per kind)" if n > 1 else ""),
+              file=sys.stderr)
     return 0
 
 
@@ -496,6 +518,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, required=True)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--force", action="store_true",
+                   help="overwrite files of the same names already in --out (default: refuse)")
     s.add_argument("--format", choices=["map", "npy", "yaml"], default=None,
                    help="map file format (default: MovingAI .map; maps only)")
     s.add_argument("--resolution", type=float, default=None, help="cell size in metres")
@@ -571,7 +595,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("config", type=Path, help="comparison TOML, e.g. sweeps/compare_methods.toml")
     s.add_argument("--out", type=Path, default=None,
                    help="results folder (default out/compare/<config stem>)")
-    s.add_argument("--resume", action="store_true", help="continue interrupted tuning sweeps")
+    s.add_argument("--resume", action="store_true",
+                   help="continue interrupted tuning sweeps (complete ones with the same "
+                   "config are reused either way: a rerun only redoes what changed)")
     s.add_argument("--only", nargs="+", default=None, metavar="ROW",
                    help="run only these rows (and the reference)")
     s.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -649,6 +675,9 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         if argv is None:  # the `jaxnav` command (not an in-process call): Ctrl-C ends it
             _on_ctrl_c(_interrupted(args))
+            # it writes figures, never shows them: no GUI backend (the library leaves the
+            # backend alone, so that notebooks keep their inline figures)
+            os.environ.setdefault("MPLBACKEND", "Agg")
         if _uses_compilation_cache(args):
             from jaxnav.cache import enable_compilation_cache
             enable_compilation_cache()  # JAXNAV_CACHE_DIR=off turns it off

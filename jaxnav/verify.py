@@ -529,15 +529,29 @@ def verify_results(results: str | os.PathLike | list, scenarios=None, *, substep
                          for c, f in zip(claims, files)])
 
 
+def _scenario_name(path: Path) -> str | None:
+    """The scenario's ``name`` field (None when it has none or the file is not a JSON object;
+    reading it properly is :func:`_load_world`'s job)."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError):
+        return None
+    name = d.get("name") if isinstance(d, dict) else None
+    return name if isinstance(name, str) and name else None
+
+
 def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None,
                      file: str | None = None) -> list[Path]:
     """The scenario file of each result: its ``scenario`` field when that is a file, else the
-    given file whose name (stem) it is, else the given file at the same position."""
+    given file whose name (stem) or scenario ``name`` it is, else the given file at the same
+    position -- unless that file's scenario has another name (the wrong files)."""
     given = [Path(s) for s in (scenarios or [])]
     for g in given:
         if not g.is_file():
             raise JaxnavError("scenario file not found", file=str(g))
+    named_in = {g: _scenario_name(g) for g in given}
     by_stem = {g.stem: g for g in given}
+    by_stem.update({n: g for g, n in named_in.items() if n and n not in by_stem})
     out = []
     for i, r in enumerate(rows):
         label = str(r.get("scenario", ""))
@@ -550,6 +564,13 @@ def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None
         elif Path(label).stem in by_stem:
             out.append(by_stem[Path(label).stem])
         elif len(given) == len(rows):
+            other = named_in[given[i]]
+            if other and label and not label.startswith("scenario["):
+                at = where[i] if where else f"result {i + 1}"
+                raise JaxnavError(f"the result is for {label!r}, but the scenario file at its "
+                                  f"position ({given[i].name}) is {other!r} and no file given "
+                                  "is: pass the scenario files of these results",
+                                  file=file, field=f"{at}: scenario")
             out.append(given[i])
         else:
             at = where[i] if where else f"result {i + 1}"

@@ -88,6 +88,30 @@ def test_generate_maps_reproducible(tmp_path):
     assert main(["generate", "--kind", "uniform", "--count", "0", "--out", str(tmp_path)]) == 2
 
 
+def test_generate_refuses_to_overwrite_and_leaves_no_folder_when_refused(tmp_path, capsys):
+    out = tmp_path / "m"
+    assert main(["generate", "--kind", "warehouse", "--count", "2", "--seed", "5", "--out",
+                 str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    # another run into the same folder (other options) would mix two runs: refused, untouched
+    assert main(["generate", "--kind", "warehouse", "--count", "3", "--seed", "5", "--out",
+                 str(out), "--option", "aisle_width_m=3.0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "already holds warehouse_5_00000.map and 1 more" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main(["generate", "--kind", "warehouse", "--count", "2", "--seed", "5", "--out",
+                 str(out), "--option", "aisle_width_m=3.0", "--force"]) == 0
+    assert {p.name for p in out.iterdir()} == set(before)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} != before
+    for kind, scen in (("warehouse", True), ("uniform", False)):
+        new = tmp_path / f"refused-{kind}"
+        args = ["generate", "--kind", kind, "--count", "1", "--out", str(new),
+                "--resolution", "-1"] + (["--scenarios"] if scen else [])
+        assert main(args) == 2
+        assert not new.exists()  # a refused run creates no folder
+
+
 def test_generate_says_when_a_map_format_drops_the_cell_size(tmp_path, capsys):
     from jaxnav.maps import load_map
     assert main(["generate", "--kind", "warehouse", "--count", "1", "--out",

@@ -468,6 +468,31 @@ def test_vmap_over_states_and_params_equals_unbatched():
                                     atol=1e-6)
 
 
+@pytest.mark.parametrize("name", ["improved", "ramp"])
+def test_a_robots_step_does_not_depend_on_its_place_in_the_batch(name):
+    """Bit for bit: the same robot in every lane of a batch gets the same step in every lane
+    (a matrix product in the step once ran rows 0-5 and 6-7 of a batch of 8 through kernels
+    with and without fused multiply-adds, and the last lanes drove differently)."""
+    cfg = CONFIGS[name]
+    rng = np.random.default_rng(21)
+    batched = jax.jit(jax.vmap(dwa_step, in_axes=(None, None, 0, 0, 0, None, 0)),
+                      static_argnums=1)
+    for _ in range(3):
+        case = random_case(rng, cfg)
+        s, lg, g, world, obs = jax_args(case)
+        for n in (8, 13):
+            rep = jax.tree.map(lambda x, n=n: jnp.stack([x] * n), (s, lg, g, obs))
+            out = batched(DWAParams.default(), cfg, rep[0], rep[1], rep[2], world, rep[3])
+            for leaf in jax.tree.leaves(out):
+                leaf = np.asarray(leaf)
+                assert (leaf == leaf[:1]).all(), (n, leaf)
+        geo = jax.jit(jax.vmap(lambda st, lg, ob: score_candidates(
+            DWAParams.default(), cfg, st, lg, lg, world, ob).geometry))(rep[0], rep[1], rep[3])
+        for leaf in jax.tree.leaves(geo):
+            leaf = np.asarray(leaf)
+            assert np.array_equal(leaf, np.broadcast_to(leaf[:1], leaf.shape), equal_nan=True)
+
+
 def test_jit_equals_no_jit():
     cfg = CONFIGS["reverse"]
     rng = np.random.default_rng(9)

@@ -25,7 +25,7 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXNAV_QUICK", "1")
     monkeypatch.setenv("JAXNAV_NOTEBOOK_OUT", str(tmp_path / "out"))
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's own (inline) backend
     book = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(book, timeout=CELL_TIMEOUT_S, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})
@@ -33,4 +33,8 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     errors = [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
+    # the figures show in the notebook (importing jaxnav must not switch the backend)
+    images = [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert len(images) >= 2, f"{path.name}: {len(images)} figures shown"
     assert os.listdir(tmp_path / "out")  # it wrote its results where it was told

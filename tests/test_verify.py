@@ -223,6 +223,27 @@ def test_a_malformed_results_line_is_bad_input(corridor, tmp_path, capsys, make,
     _assert_one_line(err, f"res.jsonl: {field}: ", problem)
 
 
+def test_results_find_their_scenario_by_name_and_the_wrong_files_are_refused(tmp_path, capsys):
+    """A result names its scenario; a file is found by its stem or its scenario's name, and a
+    file at the result's position whose scenario has another name is the wrong file (exit 2,
+    not a report of failed claims)."""
+    files = []
+    for stem, name in (("x", "left"), ("y", "right")):
+        files.append(tmp_path / f"{stem}.json")
+        files[-1].write_text(json.dumps({**CORRIDOR, "name": name}))
+    res = tmp_path / "res.jsonl"
+    ok = _straight_result()
+    res.write_text("\n".join(json.dumps({**ok, "scenario": n}) for n in ("right", "left")))
+    report = verify_results(res, files)  # by name, in the other order
+    assert report.ok and [c.scenario for c in report.episodes] == [str(files[1]), str(files[0])]
+    res.write_text("\n".join(json.dumps({**ok, "scenario": n}) for n in ("left", "other")))
+    with pytest.raises(JaxnavError, match="scenario file at its position \\(y.json\\) is 'right'"):
+        verify_results(res, files)
+    assert main(["verify", str(res), *map(str, files)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "line 2: scenario" in err
+
+
 def test_a_null_min_clearance_is_not_reported_not_bad(corridor):
     """``jaxnav simulate --json`` prints a non-finite value as null: nothing claimed to check."""
     r = {**_success_result(), "min_clearance": None}

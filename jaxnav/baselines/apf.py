@@ -312,7 +312,7 @@ def apf_control(apf: APFParams, config: DWAConfig, state: RobotState, local_goal
     rate = jnp.minimum(jnp.minimum(apf.k_heading * mag, config.omega_max),
                        jnp.sqrt(2.0 * config.alpha_max * mag + 1e-12))
     omega = jnp.sign(err) * rate
-    along = jnp.dot(f, h)
+    along = f[0] * h[0] + f[1] * h[1]  # (a dot product would depend on the batch place)
     v = config.v_max * jnp.clip(along / (apf.k_att * apf.attract_radius + 1e-12), 0.0, 1.0)
     # Arrive at the node no faster than node_speed, decelerating at a_max from switch_distance
     # out (where the simulator hands over to the next node).

@@ -215,8 +215,9 @@ def ramp_chords(theta: jax.Array, first_rate: jax.Array, d_rate: jax.Array, omeg
     mid = theta_end - half  # heading at the middle of each period
     k = dt * sinc(half)  # chord length per unit speed
     ux, uy = k * jnp.cos(mid), k * jnp.sin(mid)  # shape=(J, T)
-    # Prefix sums as one product with a constant triangle (materialised once, like a barrier).
-    tri = np.triu(np.ones((steps, steps), np.float32))  # tri[m, k] = 1 for m <= k
-    u = jnp.concatenate([ux, uy, ux * m, uy * m])  # shape=(4J, T)
-    sums = jnp.dot(u, jnp.asarray(tri), precision=jax.lax.Precision.HIGHEST)
-    return sums.reshape(4, -1, steps), theta_end
+    # Prefix sums. Not as a product with a constant triangle: XLA's CPU dot runs the rows of a
+    # batch through different kernels, with and without fused multiply-adds, so a robot's
+    # rollouts would depend on its place in the batch.
+    u = jnp.stack([ux, uy, ux * m, uy * m])  # shape=(4, J, T)
+    sums = jnp.cumsum(u, axis=-1)
+    return sums, theta_end

@@ -236,16 +236,16 @@ def obstacle_square_distances(px: jax.Array, py: jax.Array, times: jax.Array,
     times = jnp.asarray(times, jnp.float32)
     tshape = times.shape
     tt = times.reshape(-1)
-    # Centres at each sample time, shape=(K,) + times.shape. Written as a (K, 2) x (2, T) product
-    # on purpose: XLA never fuses a dot into its consumers, so the centres are materialised once
-    # instead of being re-derived (mask selects, multiply-adds) inside the per-point loop.
-    basis = jnp.stack([jnp.ones_like(tt), tt])  # shape=(2, T')
-    coef = jnp.concatenate([jnp.stack([pos[:, 0], vel[:, 0]], axis=1),
-                            jnp.stack([pos[:, 1], vel[:, 1]], axis=1)])  # shape=(2K, 2)
-    centres = jnp.dot(coef, basis, precision=jax.lax.Precision.HIGHEST)  # shape=(2K, T')
+    # Centres at each sample time, shape=(K,) + times.shape. Elementwise, so XLA re-derives them
+    # inside the per-point loop (a multiply-add per obstacle and axis). Not as a matrix product,
+    # which XLA would materialise once: its CPU dot runs the rows of a batch through different
+    # kernels, with and without fused multiply-adds, so the centres, and then the episode,
+    # would depend on the robot's place in the batch.
+    cx = pos[:, 0:1] + vel[:, 0:1] * tt[None, :]
+    cy = pos[:, 1:2] + vel[:, 1:2] * tt[None, :]
     k_obs = pos.shape[0]
-    cx = centres[:k_obs].reshape((-1,) + tshape)
-    cy = centres[k_obs:].reshape((-1,) + tshape)
+    cx = cx.reshape((-1,) + tshape)
+    cy = cy.reshape((-1,) + tshape)
     lead = (1,) * (jnp.ndim(px) - len(tshape))  # explicit ranks (no implicit promotion)
     cx = cx.reshape((-1,) + lead + tshape)
     cy = cy.reshape((-1,) + lead + tshape)

@@ -68,16 +68,15 @@ def window_axes(velocity: jax.Array, config: DWAConfig) -> tuple[jax.Array, jax.
     Interior samples may lie one float ulp outside the window (see :func:`clip_to_window`).
     """
     b = window_bounds(velocity, config)
-    nv, nw = config.n_v, config.n_omega
-    # Both axes as one (1, 4) x (4, nv + nw) product of the bounds with fixed weights: XLA
-    # materialises a dot's result, so the samples are computed once instead of inside every
-    # per-point loop that uses them (and one kernel serves both axes).
-    basis = np.zeros((4, nv + nw), np.float32)
-    basis[0:2, :nv] = _weights(nv)
-    basis[2:4, nv:] = _weights(nw)
-    bounds = jnp.stack([b.v_lo, b.v_hi, b.omega_lo, b.omega_hi])[None, :]
-    s = jnp.dot(bounds, jnp.asarray(basis), precision=jax.lax.Precision.HIGHEST)[0]
-    return s[:nv], s[nv:]
+    wv, ww = _weights(config.n_v), _weights(config.n_omega)
+    # Elementwise, not as a matrix product (which XLA would materialise once instead of
+    # re-deriving the samples in every per-point loop that uses them): XLA's CPU dot runs the
+    # rows of a batch through different kernels, with and without fused multiply-adds, so a
+    # robot's samples, and then its whole episode, would depend on its place in the batch
+    # (tests/test_dwa_step.py::test_a_robots_step_does_not_depend_on_its_place_in_the_batch).
+    vs = jnp.asarray(wv[0]) * b.v_lo + jnp.asarray(wv[1]) * b.v_hi
+    ws = jnp.asarray(ww[0]) * b.omega_lo + jnp.asarray(ww[1]) * b.omega_hi
+    return vs, ws
 
 
 def dynamic_window(velocity: jax.Array, config: DWAConfig) -> jax.Array:

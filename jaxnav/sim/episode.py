@@ -376,7 +376,8 @@ def _advance(key_index, xy, nodes, n, start_xy, switch, world=None, need=None, s
     node = nodes[key_index]
     prev = jnp.where(key_index > 0, nodes[jnp.maximum(key_index - 1, 0)], start_xy)
     close = jnp.sum((xy - node) ** 2) < switch * switch
-    past = jnp.dot(xy - node, node - prev) > 0.0
+    a, b = xy - node, node - prev
+    past = a[0] * b[0] + a[1] * b[1] > 0.0  # (a dot product would depend on the batch place)
     go = close | past
     if world is not None:
         from jaxnav.dwa.scoring import segment_clearance
@@ -402,7 +403,8 @@ def route_target(xy, nodes, n, index, origin, lookahead) -> jax.Array:
     node = nodes[index]
     leg = node - prev
     l2 = jnp.sum(leg * leg)
-    u = jnp.clip(jnp.dot(xy - prev, leg) / jnp.maximum(l2, 1e-12), 0.0, 1.0)
+    rel = xy - prev
+    u = jnp.clip((rel[0] * leg[0] + rel[1] * leg[1]) / jnp.maximum(l2, 1e-12), 0.0, 1.0)
     q = prev + u * leg
     # Arc length from q along the route to each node j >= index.
     seg = _norm(jnp.concatenate([jnp.zeros((1, 2), nodes.dtype), nodes[1:] - nodes[:-1]]))

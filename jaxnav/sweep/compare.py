@@ -423,7 +423,7 @@ def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bo
         "config_file": cfg["_file"], "reference": ref, "test_scenarios": pattern,
         "wall_s": wall, "machine": f"{platform.node()} ({platform.machine()}, "
                                    f"{os.cpu_count()} CPUs)",
-        "command": f"python -m jaxnav.sweep.compare {config_path} --out {out}",
+        "command": f"jaxnav compare {config_path} --out {out}",
         "rows": json.loads(table.to_json(orient="records")),
         "runs": {n: {k: v for k, v in e.items() if k != "test"} for n, e in entries.items()},
     }
@@ -452,8 +452,9 @@ def _markdown(table, cfg, ref, wall, config_path, out) -> str:
              f"(never used for tuning), hard planner. 95 % intervals: Wilson for rates, normal "
              f"approximation for means; Δ objective is paired by test scenario against "
              f"`{ref}`. Travel time: successful episodes only."), "",
-             (f"Command: `python -m jaxnav.sweep.compare {config_path} --out {out}` "
-             f"({wall:.0f} s wall on {platform.node()}, {os.cpu_count()} CPUs)."), "",
+             (f"Command: `jaxnav compare {config_path} --out {out}` ({wall:.0f} s wall for "
+             f"this run on {platform.node()}, {os.cpu_count()} CPUs; stores already complete "
+             "were reused and take no time here)."), "",
              ("| method | success | collision | travel time (s) | objective | Δ objective vs "
              f"{ref} | tuning episodes | vs {ref} |"),
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]

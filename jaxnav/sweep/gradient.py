@@ -828,7 +828,7 @@ def gradient_plots(log, reparam: Reparam, plot_dir, summary=None) -> list[Path]:
         ev = g[np.isfinite(g["holdout_objective"])]
         axes[2].plot(ev["step"], ev["holdout_objective"], "-o", ms=3, label=label)
     axes[0].set_title("training loss (soft)")
-    axes[1].set_title("gradient norm (clipped mean); dotted: its standard error")
+    axes[1].set_title("gradient norm (clipped mean)\ndotted: its standard error")
     axes[2].set_title("held-out objective (hard planner)")
     for ax in axes:
         ax.set_xlabel("step")

@@ -45,8 +45,6 @@ def _fmt(x: float) -> str:
 
 def make_plots(df, summary, cfg, plot_dir) -> list[Path]:
     """Write every figure; returns their paths. ``df`` = all rows, ``summary`` = per point."""
-    import matplotlib
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     from jaxnav.sweep.store import atomic_write_bytes

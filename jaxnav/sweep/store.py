@@ -246,9 +246,12 @@ def plan_from_manifest(old: dict, path) -> ChunkPlan:
 
 
 def require_folder_or_absent(path) -> None:
-    """A ``ConfigError`` naming ``path`` when something other than a folder is there."""
+    """A ``ConfigError`` naming ``path``, or the nearest of its parents that exists, when that
+    is something other than a folder (the folder could not be made there)."""
     from jaxnav.errors import ConfigError
     p = Path(path)
+    while not p.exists() and p.parent != p:
+        p = p.parent
     if p.exists() and not p.is_dir():
         raise ConfigError("exists and is not a folder", file=p)
 

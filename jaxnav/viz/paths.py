@@ -5,11 +5,8 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 #: Paper style: traditional red dashed, improved blue solid.
 STYLES = {
@@ -64,9 +61,9 @@ def plot_plans(grid, results: Mapping, path: str | os.PathLike, *, start=None, g
             p = grid.cell_to_world(cell)
             ax.plot(p[0], p[1], marker, color=colour, markersize=12, label=lab,
                     markeredgecolor="k")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), fontsize=8, ncol=1)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=2)
     ax.set_title(title or f"{grid.width}x{grid.height} cells, {grid.resolution:g} m/cell")
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")  # the title and the legend below included
     plt.close(fig)
     return path
