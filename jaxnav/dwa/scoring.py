@@ -236,13 +236,14 @@ def obstacle_square_distances(px: jax.Array, py: jax.Array, times: jax.Array,
     times = jnp.asarray(times, jnp.float32)
     tshape = times.shape
     tt = times.reshape(-1)
-    # Centres at each sample time, shape=(K,) + times.shape. Elementwise, so XLA re-derives them
-    # inside the per-point loop (a multiply-add per obstacle and axis). Not as a matrix product,
-    # which XLA would materialise once: its CPU dot runs the rows of a batch through different
-    # kernels, with and without fused multiply-adds, so the centres, and then the episode,
-    # would depend on the robot's place in the batch.
-    cx = pos[:, 0:1] + vel[:, 0:1] * tt[None, :]
-    cy = pos[:, 1:2] + vel[:, 1:2] * tt[None, :]
+    # Centres at each sample time, shape=(K,) + times.shape, materialised once (the barrier, on
+    # one stacked array: on separate arrays it does not stop XLA from re-deriving them, mask
+    # selects and multiply-adds, inside the per-point loop). Elementwise, not as a matrix
+    # product: XLA's CPU dot runs the rows of a batch through different kernels, with and
+    # without fused multiply-adds, so the centres, and then the episode, would depend on the
+    # robot's place in the batch.
+    cx, cy = jax.lax.optimization_barrier(jnp.stack([pos[:, 0:1] + vel[:, 0:1] * tt[None, :],
+                                                     pos[:, 1:2] + vel[:, 1:2] * tt[None, :]]))
     k_obs = pos.shape[0]
     cx = cx.reshape((-1,) + tshape)
     cy = cy.reshape((-1,) + tshape)

@@ -69,14 +69,16 @@ def window_axes(velocity: jax.Array, config: DWAConfig) -> tuple[jax.Array, jax.
     """
     b = window_bounds(velocity, config)
     wv, ww = _weights(config.n_v), _weights(config.n_omega)
-    # Elementwise, not as a matrix product (which XLA would materialise once instead of
-    # re-deriving the samples in every per-point loop that uses them): XLA's CPU dot runs the
-    # rows of a batch through different kernels, with and without fused multiply-adds, so a
-    # robot's samples, and then its whole episode, would depend on its place in the batch
+    # Elementwise, not as a matrix product: XLA's CPU dot runs the rows of a batch through
+    # different kernels, with and without fused multiply-adds, so a robot's samples, and then
+    # its whole episode, would depend on its place in the batch
     # (tests/test_dwa_step.py::test_a_robots_step_does_not_depend_on_its_place_in_the_batch).
-    vs = jnp.asarray(wv[0]) * b.v_lo + jnp.asarray(wv[1]) * b.v_hi
-    ws = jnp.asarray(ww[0]) * b.omega_lo + jnp.asarray(ww[1]) * b.omega_hi
-    return vs, ws
+    # Both axes go through one barrier as one array (a barrier on separate arrays does not stop
+    # XLA from re-deriving them): materialised once, not inside every per-point loop.
+    s = jax.lax.optimization_barrier(jnp.concatenate([
+        jnp.asarray(wv[0]) * b.v_lo + jnp.asarray(wv[1]) * b.v_hi,
+        jnp.asarray(ww[0]) * b.omega_lo + jnp.asarray(ww[1]) * b.omega_hi]))
+    return s[:config.n_v], s[config.n_v:]
 
 
 def dynamic_window(velocity: jax.Array, config: DWAConfig) -> jax.Array:
