@@ -291,7 +291,8 @@ def cmd_simulate(args) -> int:
                 animate_episode(r, s, _numbered(args.gif, i, n))
         written = [str(_numbered(p, i, n)) for p in (args.plot, args.gif) if p is not None
                    for i in ((0, n - 1) if n > 1 else (0,))]
-        shown = " ... ".join(written) if n > 1 else " ".join(written)
+        shown = ", ".join(" ... ".join(written[k:k + 2]) for k in range(0, len(written), 2)) \
+            if n > 1 else ", ".join(written)
         print(f"figures written: {shown}" + (f" ({n} per kind)" if n > 1 else ""),
               file=sys.stderr)
     return 0

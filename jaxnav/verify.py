@@ -551,7 +551,9 @@ def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None
             raise JaxnavError("scenario file not found", file=str(g))
     named_in = {g: _scenario_name(g) for g in given}
     by_stem = {g.stem: g for g in given}
-    by_stem.update({n: g for g, n in named_in.items() if n and n not in by_stem})
+    names = [n for n in named_in.values() if n]
+    # a name two given files share identifies neither: those results go by position
+    by_name = {n: g for g, n in named_in.items() if n and names.count(n) == 1}
     out = []
     for i, r in enumerate(rows):
         label = str(r.get("scenario", ""))
@@ -561,11 +563,15 @@ def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None
             named = False
         if named:
             out.append(Path(label))
+        elif label in by_name:
+            out.append(by_name[label])
+        elif label in by_stem:
+            out.append(by_stem[label])
         elif Path(label).stem in by_stem:
             out.append(by_stem[Path(label).stem])
         elif len(given) == len(rows):
             other = named_in[given[i]]
-            if other and label and not label.startswith("scenario["):
+            if other and label and other != label and not label.startswith("scenario["):
                 at = where[i] if where else f"result {i + 1}"
                 raise JaxnavError(f"the result is for {label!r}, but the scenario file at its "
                                   f"position ({given[i].name}) is {other!r} and no file given "

@@ -1,5 +1,6 @@
 """plan / plan_many: results, errors, improvements switched on and off."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -224,11 +225,21 @@ def test_kernels_are_loaded_before_the_timed_query(monkeypatch):
     monkeypatch.setattr(planner, "_plan_checked",
                         lambda grid, *a, **k: calls.append(grid.shape) or real(grid, *a, **k))
     grid = random_grid(3)
+    assert AStarConfig.improved().adaptive_weight == "query"
     first = plan(grid, (0, 0), (39, 29), AStarConfig.improved())
-    assert calls == [(16, 16), grid.shape]  # the small grid, then the query
+    # the small grid: the factor's kernel and both queues (the per-query factor picks one)
+    assert calls == [(16, 16)] * 4 + [grid.shape]
     again = plan(grid, (0, 0), (39, 29), AStarConfig.improved())
-    assert calls[2:] == [grid.shape]  # loaded once
+    assert calls[5:] == [grid.shape]  # loaded once
     np.testing.assert_array_equal(first.cells, again.cells)
     assert (first.length, first.expanded) == (again.length, again.expanded)
+    del calls[:]
     plan_many(grid, [(0, 0)] * 3, [(39, 29)] * 3, AStarConfig.traditional(), workers=2)
-    assert calls[3:] == [(16, 16)] + [grid.shape] * 3  # a new variant: loaded once, then 3 queries
+    assert calls == [(16, 16)] + [grid.shape] * 3  # a new variant: loaded once, then 3 queries
+    # a weight above 1 runs the other queue (heap): another variant, loaded once
+    del calls[:]
+    heavy = dataclasses.replace(AStarConfig.traditional(), heuristic_weight=1.5)
+    assert not kernel.uses_bucket_queue(1.5, False)
+    plan(grid, (0, 0), (39, 29), heavy)
+    plan(grid, (0, 0), (39, 29), heavy)
+    assert calls == [(16, 16), grid.shape, grid.shape]

@@ -282,6 +282,9 @@ def test_bad_option_values_and_unwritable_folders_exit_2(tmp_path, capsys):
          f"{a_file / 'sub'}"),
         (["simulate", tmp_path / "s.json", "--planner", "nope"],
          "available: astar-apf, improved, rrt-dwa, traditional"),
+        (["scen", tmp_path / "m.map", tmp_path / "q.scen", "--workers", "0"],
+         "--workers: must be >= 1, got 0"),
+        (["plan"], "jaxnav: error: plan: the following arguments are required: map"),
     ]
     for argv, needle in cases:
         assert main([str(x) for x in argv]) == 2, argv

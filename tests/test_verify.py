@@ -242,6 +242,18 @@ def test_results_find_their_scenario_by_name_and_the_wrong_files_are_refused(tmp
     assert main(["verify", str(res), *map(str, files)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "line 2: scenario" in err
+    # a name with a dot is a name, not a file suffix; a name two files share goes by position
+    dotted = tmp_path / "d.json"
+    dotted.write_text(json.dumps({**CORRIDOR, "name": "corridor-1.5m"}))
+    res.write_text(json.dumps({**ok, "scenario": "corridor-1.5m"}))
+    assert verify_results(res, [dotted]).ok
+    twins = []
+    for stem in ("t1", "t2"):
+        twins.append(tmp_path / f"{stem}.json")
+        twins[-1].write_text(json.dumps({**CORRIDOR, "name": "room"}))
+    res.write_text("\n".join(json.dumps({**ok, "scenario": "room"}) for _ in range(2)))
+    report = verify_results(res, twins)
+    assert report.ok and [c.scenario for c in report.episodes] == [str(t) for t in twins]
 
 
 def test_a_null_min_clearance_is_not_reported_not_bad(corridor):

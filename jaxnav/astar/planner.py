@@ -9,6 +9,7 @@ each thread keeps its own search buffers.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -123,17 +124,31 @@ _LOADED: set = set()  # kernel variants run once in this process (see _load_kern
 
 
 def _load_kernels(grid, config: AStarConfig, record_expanded: bool) -> None:
-    """Run the variant of the compiled kernels that ``config`` uses once, untimed, on a small
-    free grid: numba compiles, or loads from its cache, each variant on its first call (about
-    0.6 s), which would otherwise show in the first query's ``plan_time_s``."""
-    from jaxnav.grid import Grid
-    key = (config.adaptive_weight, config.turn_radius_for(grid.resolution) is None,
-           config.smoothing, bool(record_expanded))
-    if key in _LOADED:
-        return
-    small = Grid(np.zeros((16, 16), dtype=bool), grid.resolution)
-    _plan_checked(small, (1, 1), (14, 14), config, -1, record_expanded)
-    _LOADED.add(key)
+    """Run the variants of the compiled kernels that ``config`` may use once, untimed, on a
+    small free grid: numba compiles, or loads from its cache, each variant on its first call
+    (about 0.6 s), which would otherwise show in the first query's ``plan_time_s``.
+
+    The search queue (bucket or heap) follows the heuristic weight
+    (:func:`jaxnav.astar.kernel.uses_bucket_queue`); with ``adaptive_weight = "query"`` each
+    query's factor decides, so both are run (and the factor's own kernel)."""
+    node = config.adaptive_weight == "node"
+    query = config.adaptive_weight == "query"
+    kinds = ("bucket", "heap") if query else (
+        "bucket" if kernel.uses_bucket_queue(config.heuristic_weight, node) else "heap",)
+    common = (node, query, config.turn_radius_for(grid.resolution) is None, config.smoothing,
+              bool(record_expanded))
+    for kind in kinds:
+        key = (kind,) + common
+        if key in _LOADED:
+            continue
+        from jaxnav.grid import Grid
+        small = Grid(np.zeros((16, 16), dtype=bool), grid.resolution)
+        if query:  # the factor's kernel, then the queue forced by the weight
+            _plan_checked(small, (1, 1), (14, 14), config, -1, record_expanded)
+        warm = dataclasses.replace(config, heuristic_weight=1.0 if kind == "bucket" else 2.0,
+                                   adaptive_weight="off" if query else config.adaptive_weight)
+        _plan_checked(small, (1, 1), (14, 14), warm, -1, record_expanded)
+        _LOADED.add(key)
 
 
 def _plan_checked(grid, start, goal, config: AStarConfig, start_dir: int,

@@ -268,8 +268,9 @@ def _astar_plans(scenarios, astar_config, params, configs) -> list[GlobalPlan]:
     out = []
     for s, res, m in zip(scenarios, results, used):
         plan = _global_plan(s.grid, res if res is not None else _NotFound(), wall)
-        # as written (the soft margin D is a float32 parameter)
-        plan.metrics["plan_margin"] = m if m is None else decimal_float32(m)
+        # D (a float32 parameter) as written; the hard margin is a plain float already
+        d = m is not None and m == float(params.safety_distance)
+        plan.metrics["plan_margin"] = decimal_float32(m) if d else m
         out.append(plan)
     return out
 
