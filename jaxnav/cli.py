@@ -211,10 +211,13 @@ def cmd_generate(args) -> int:
     out = Path(args.out)
     # Generated in memory first: a refused option leaves no folder behind.
     if args.scenarios and args.kind in ("warehouse", "uniform"):
-        from jaxnav.sim.generator import generate_scenarios, write_scenarios
+        from jaxnav.sim.generator import (
+            generate_scenarios,
+            scenario_file_names,
+            write_scenarios,
+        )
         scenarios = generate_scenarios(args.kind, args.count, args.seed, **params)
-        _refuse_overwrite(out, [f"{s.name or f'scenario_{i:05d}'}.json"
-                                for i, s in enumerate(scenarios)], args.force)
+        _refuse_overwrite(out, scenario_file_names(scenarios), args.force)
         paths = write_scenarios(scenarios, out)
         print(f"wrote {len(paths)} scenarios to {out}/", file=sys.stderr)
         return 0
@@ -289,12 +292,13 @@ def cmd_simulate(args) -> int:
                 plot_episode(r, s, _numbered(args.plot, i, n))
             if args.gif is not None:
                 animate_episode(r, s, _numbered(args.gif, i, n))
-        written = [str(_numbered(p, i, n)) for p in (args.plot, args.gif) if p is not None
-                   for i in ((0, n - 1) if n > 1 else (0,))]
-        shown = ", ".join(" ... ".join(written[k:k + 2]) for k in range(0, len(written), 2)) \
-            if n > 1 else ", ".join(written)
-        print(f"figures written: {shown}" + (f" ({n} per kind)" if n > 1 else ""),
-              file=sys.stderr)
+        kinds = [p for p in (args.plot, args.gif) if p is not None]
+        if n == 1:
+            shown = ", ".join(map(str, kinds))
+        else:
+            shown = ", ".join(f"{_numbered(p, 0, n)} ... {_numbered(p, n - 1, n)}"
+                              for p in kinds) + f" ({n} per kind)"
+        print(f"figures written: {shown}", file=sys.stderr)
     return 0
 
 

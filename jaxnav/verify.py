@@ -42,6 +42,7 @@ import json
 import math
 import numbers
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -198,11 +199,14 @@ def _obstacle(o, field: str) -> dict:
     return out
 
 
-def _load_world(path: Path) -> _World:
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise JaxnavError(f"cannot read the scenario: {e}", file=str(path)) from None
+def _load_world(path: Path, doc: dict | None = None) -> _World:
+    """The scenario file at ``path`` as the checker needs it (``doc``: its JSON, already read)."""
+    if doc is None:
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise JaxnavError(f"cannot read the scenario: {e}", file=str(path)) from None
+    d = doc
     try:
         m = d["map"]
         if "rows" in m:
@@ -514,7 +518,7 @@ def verify_results(results: str | os.PathLike | list, scenarios=None, *, substep
         if not isinstance(r, dict):
             raise JaxnavError(f"expected a JSON object (one episode result), got {_show(r)}",
                               file=file, field=at)
-    files = _match_scenarios(rows, scenarios, where, file)
+    files, docs = _match_scenarios(rows, scenarios, where, file)
     claims = []
     for r, at in zip(rows, where):
         try:
@@ -524,36 +528,42 @@ def verify_results(results: str | os.PathLike | list, scenarios=None, *, substep
     worlds = {}
     for f in files:
         if f not in worlds:
-            worlds[f] = _load_world(f)
+            worlds[f] = _load_world(f, docs.get(f))
     return VerifyReport([_check(str(f), worlds[f], c, substeps, tol)
                          for c, f in zip(claims, files)])
 
 
-def _scenario_name(path: Path) -> str | None:
-    """The scenario's ``name`` field (None when it has none or the file is not a JSON object;
-    reading it properly is :func:`_load_world`'s job)."""
+def _read_json_or_none(path: Path):
+    """A given scenario file's JSON, read once for matching and checking (None when it cannot
+    be read: :func:`_load_world` then reads it again and says why)."""
     try:
-        d = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except (OSError, ValueError, RecursionError):
         return None
-    name = d.get("name") if isinstance(d, dict) else None
+
+
+def _scenario_name(doc) -> str | None:
+    """The scenario's ``name`` field (None when it has none or ``doc`` is not a JSON object)."""
+    name = doc.get("name") if isinstance(doc, dict) else None
     return name if isinstance(name, str) and name else None
 
 
 def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None,
-                     file: str | None = None) -> list[Path]:
+                     file: str | None = None) -> tuple[list[Path], dict]:
     """The scenario file of each result: its ``scenario`` field when that is a file, else the
     given file whose name (stem) or scenario ``name`` it is, else the given file at the same
-    position -- unless that file's scenario has another name (the wrong files)."""
+    position -- unless that file's scenario has another name (the wrong files). Also returns
+    the given files' JSON (``{path: dict}``, those that could be read), read once here."""
     given = [Path(s) for s in (scenarios or [])]
     for g in given:
         if not g.is_file():
             raise JaxnavError("scenario file not found", file=str(g))
-    named_in = {g: _scenario_name(g) for g in given}
+    docs = {g: d for g in given if isinstance(d := _read_json_or_none(g), dict)}
+    named_in = {g: _scenario_name(docs.get(g)) for g in given}
     by_stem = {g.stem: g for g in given}
-    names = [n for n in named_in.values() if n]
+    uses = Counter(n for n in named_in.values() if n)
     # a name two given files share identifies neither: those results go by position
-    by_name = {n: g for g, n in named_in.items() if n and names.count(n) == 1}
+    by_name = {n: g for g, n in named_in.items() if n and uses[n] == 1}
     out = []
     for i, r in enumerate(rows):
         label = str(r.get("scenario", ""))
@@ -582,4 +592,4 @@ def _match_scenarios(rows: list[dict], scenarios, where: list[str] | None = None
             at = where[i] if where else f"result {i + 1}"
             raise JaxnavError(f"no scenario file for {label!r}: pass the scenario files",
                               file=file, field=f"{at}: scenario")
-    return out
+    return out, docs

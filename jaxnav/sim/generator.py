@@ -389,6 +389,11 @@ def generate_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
     return (out, labels) if with_labels else out
 
 
+def scenario_file_names(scenarios) -> list[str]:
+    """The ``<name>.json`` file names :func:`write_scenarios` gives ``scenarios``."""
+    return [f"{s.name or f'scenario_{i:05d}'}.json" for i, s in enumerate(scenarios)]
+
+
 def write_scenarios(scenarios, out_dir: str | os.PathLike, *, map_as: str = "rows") -> list[Path]:
     """Write ``<name>.json`` files (``map_as="file"``: the map as ``<name>.map`` beside each).
 
@@ -396,8 +401,5 @@ def write_scenarios(scenarios, out_dir: str | os.PathLike, *, map_as: str = "row
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for i, s in enumerate(scenarios):
-        name = s.name or f"scenario_{i:05d}"
-        paths.append(save_scenario(s, out_dir / f"{name}.json", map_as=map_as))
-    return paths
+    return [save_scenario(s, out_dir / name, map_as=map_as)
+            for s, name in zip(scenarios, scenario_file_names(scenarios))]
