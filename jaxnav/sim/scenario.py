@@ -26,7 +26,10 @@ File format (every key below is checked; unknown keys are errors at every level)
 - Obstacle kinds and their keys (``appear_at`` optional everywhere, default 0 s, >= 0):
   ``linear``: position, velocity, radius; ``sinusoidal``: position, velocity, amplitude, period,
   radius (velocity non-zero: it fixes the weaving normal; period > 0); ``static``: position,
-  radius. Radii > 0.
+  radius; ``route``: waypoints (``[[x, y], ...]``, at least one), speed (m/s, >= 0), radius,
+  optional ``at_end`` (``"stay"``, the default, or ``"vanish"``), ``reactive`` (default false)
+  and ``yield_gap`` (m, >= 0, default :data:`DEFAULT_YIELD_GAP`). Radii > 0. A route's disc must
+  not overlap a blocked square or leave the map anywhere along it (the error names the segment).
 - ``robot`` keys: ``radius`` (m) and the limits named as in :class:`jaxnav.dwa.DWAConfig`:
   ``v_max``, ``v_min`` (m/s), ``omega_max`` (rad/s), ``a_max`` (m/s^2), ``alpha_max`` (rad/s^2).
 - The start disc (robot radius, the scenario's or the default 0.3 m) must not overlap a blocked
@@ -54,7 +57,11 @@ from jaxnav.grid import Grid
 FORMAT = "jaxnav-scenario/1"
 
 #: Obstacle kinds, in the order of their integer codes in :class:`jaxnav.sim.ObstacleTracks`.
-OBSTACLE_KINDS = ("linear", "sinusoidal", "static")
+OBSTACLE_KINDS = ("linear", "sinusoidal", "static", "route")
+#: What a ``route`` agent does at its last waypoint.
+AT_END = ("stay", "vanish")
+#: m: a reactive route agent's ``yield_gap`` when the file gives none.
+DEFAULT_YIELD_GAP = 1.0
 
 #: Robot radius (m) assumed when a scenario does not set one (``DWAConfig().robot_radius``).
 DEFAULT_ROBOT_RADIUS = 0.3
@@ -71,6 +78,8 @@ _OBSTACLE_KEYS = {
     "sinusoidal": (("kind", "position", "velocity", "amplitude", "period", "radius"),
                    ("appear_at",)),
     "static": (("kind", "position", "radius"), ("appear_at",)),
+    "route": (("kind", "waypoints", "speed", "radius"),
+              ("appear_at", "at_end", "reactive", "yield_gap")),
 }
 # '#' is what DESIGN's example uses for walls; Grid.from_rows speaks MovingAI, so translate.
 _ROW_ALIASES = str.maketrans({"#": "@"})
@@ -85,8 +94,13 @@ class ObstacleSpec:
       ``n = (-v_y, v_x) / |v|``
     - ``static``: ``p(t) = position``
 
-    Every kind is absent before ``appear_at`` (s) and present from then on; its motion clock is
-    the episode's, not time since appearance.
+    - ``route``: a warehouse agent walking the polyline ``waypoints`` at ``speed`` from
+      ``appear_at`` on (its clock starts there); at the end it stays or vanishes (``at_end``);
+      a ``reactive`` one holds still while the robot is close ahead of it (``yield_gap``; the
+      rule is in :mod:`jaxnav.sim.obstacles`). ``position`` is its first waypoint.
+
+    Every kind is absent before ``appear_at`` (s) and present from then on; the motion clock of
+    the first three is the episode's, not time since appearance.
     """
 
     kind: str  # one of OBSTACLE_KINDS
@@ -96,9 +110,42 @@ class ObstacleSpec:
     amplitude: float = 0.0  # m, sinusoidal only
     period: float = 1.0  # s, sinusoidal only, > 0
     appear_at: float = 0.0  # s, >= 0
+    waypoints: tuple[tuple[float, float], ...] = ()  # m, route only (position = the first)
+    speed: float = 0.0  # m/s, route only
+    at_end: str = "stay"  # route only: "stay" | "vanish"
+    reactive: bool = False  # route only: yields to the robot
+    yield_gap: float = DEFAULT_YIELD_GAP  # m, route only
+
+    def __post_init__(self):
+        if self.waypoints:
+            wp = tuple((float(x), float(y)) for x, y in self.waypoints)
+            object.__setattr__(self, "waypoints", wp)
+            object.__setattr__(self, "position", wp[0])
+
+    @property
+    def route_length(self) -> float:
+        """m: the polyline's length (0 for the other kinds)."""
+        if len(self.waypoints) < 2:
+            return 0.0
+        return float(np.hypot(*np.diff(np.asarray(self.waypoints), axis=0).T).sum())
+
+    def route_point(self, s: float) -> np.ndarray:
+        """``(2,)`` float64 m: the point ``s`` m along the route (clipped to its ends)."""
+        wp = np.asarray(self.waypoints, float)
+        if len(wp) == 1:
+            return wp[0].copy()
+        seg = np.hypot(*np.diff(wp, axis=0).T)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        s = min(max(float(s), 0.0), float(cum[-1]))
+        j = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1))
+        f = 0.0 if seg[j] == 0 else (s - cum[j]) / seg[j]
+        return wp[j] + f * (wp[j + 1] - wp[j])
 
     def position_at(self, t: float) -> np.ndarray:
-        """``(2,)`` float64 metres at time ``t`` (s), ignoring ``appear_at``."""
+        """``(2,)`` float64 metres at time ``t`` (s), ignoring ``appear_at`` (a route agent: as
+        if it never held, from its first waypoint at ``appear_at``)."""
+        if self.kind == "route":
+            return self.route_point(self.speed * max(t - self.appear_at, 0.0))
         p = np.asarray(self.position, float) + np.asarray(self.velocity, float) * t
         if self.kind == "sinusoidal":
             v = np.asarray(self.velocity, float)
@@ -220,7 +267,7 @@ def scenario_from_dict(d: Any, *, file=None, base_dir=None) -> Scenario:
     obstacles = d["obstacles"]
     if not isinstance(obstacles, list):
         v.fail("obstacles", f"must be a list, got {type(obstacles).__name__}")
-    specs = tuple(_obstacle(v, o, f"obstacles[{i}]") for i, o in enumerate(obstacles))
+    specs = tuple(_obstacle(v, o, f"obstacles[{i}]", grid) for i, o in enumerate(obstacles))
 
     time_limit = v.number(d["time_limit"], "time_limit", positive=True)
     goal_tolerance = None
@@ -334,7 +381,7 @@ def _map(v: _Validator, m, base_dir: Path) -> Grid:
     v.fail("map", "needs 'rows' (with 'resolution') or 'file'")
 
 
-def _obstacle(v: _Validator, o, path) -> ObstacleSpec:
+def _obstacle(v: _Validator, o, path, grid: Grid) -> ObstacleSpec:
     if not isinstance(o, dict):
         v.fail(path, f"must be a JSON object, got {type(o).__name__}")
     if "kind" not in o:
@@ -345,9 +392,11 @@ def _obstacle(v: _Validator, o, path) -> ObstacleSpec:
                f"{', '.join(OBSTACLE_KINDS)})")
     required, optional = _OBSTACLE_KEYS[kind]
     v.table(o, path, required, optional)
-    position = v.vec2(o["position"], f"{path}.position")
     radius = v.number(o["radius"], f"{path}.radius", positive=True)
     appear_at = v.number(o.get("appear_at", 0.0), f"{path}.appear_at", nonnegative=True)
+    if kind == "route":
+        return _route(v, o, path, grid, radius, appear_at)
+    position = v.vec2(o["position"], f"{path}.position")
     velocity = (0.0, 0.0)
     amplitude, period = 0.0, 1.0
     if kind in ("linear", "sinusoidal"):
@@ -360,6 +409,51 @@ def _obstacle(v: _Validator, o, path) -> ObstacleSpec:
                    "fixes the weaving direction n = (-v_y, v_x)/|v|)")
     return ObstacleSpec(kind=kind, position=position, velocity=velocity, radius=radius,
                         amplitude=amplitude, period=period, appear_at=appear_at)
+
+
+def _route(v: _Validator, o, path, grid: Grid, radius: float, appear_at: float) -> ObstacleSpec:
+    wps = o["waypoints"]
+    if not isinstance(wps, list) or not wps:
+        v.fail(f"{path}.waypoints", f"must be a non-empty list of [x, y], got {wps!r}")
+    waypoints = tuple(v.vec2(p, f"{path}.waypoints[{i}]") for i, p in enumerate(wps))
+    speed = v.number(o["speed"], f"{path}.speed", nonnegative=True)
+    at_end = o.get("at_end", "stay")
+    if at_end not in AT_END:
+        v.fail(f"{path}.at_end", f"must be one of {', '.join(AT_END)}, got {at_end!r}")
+    reactive = o.get("reactive", False)
+    if not isinstance(reactive, bool):
+        v.fail(f"{path}.reactive", f"must be true or false, got {reactive!r}")
+    yield_gap = v.number(o.get("yield_gap", DEFAULT_YIELD_GAP), f"{path}.yield_gap",
+                         nonnegative=True)
+    check_route_clear(v, grid, waypoints, radius, path)
+    return ObstacleSpec(kind="route", position=waypoints[0], radius=radius, appear_at=appear_at,
+                        waypoints=waypoints, speed=speed, at_end=at_end, reactive=reactive,
+                        yield_gap=yield_gap)
+
+
+def route_overlap(grid: Grid, waypoints, radius: float) -> tuple[int, float] | None:
+    """The first segment (index, and the distance in m from it to the nearest blocked square or
+    the outside of the map) along which a disc of ``radius`` (m) overlaps the static map, or
+    None when the whole route is clear. A one-waypoint route is its point."""
+    from jaxnav.geometry import segment_distance_to_squares
+    wp = [tuple(map(float, p)) for p in waypoints]
+    pairs = list(zip(wp[:-1], wp[1:])) if len(wp) > 1 else [(wp[0], wp[0])]
+    for j, (a, b) in enumerate(pairs):
+        d = segment_distance_to_squares(grid, a, b, radius)
+        if d < radius:
+            return j, float(d)
+    return None
+
+
+def check_route_clear(v: _Validator, grid: Grid, waypoints, radius: float, path: str):
+    hit = route_overlap(grid, waypoints, radius)
+    if hit is not None:
+        j, d = hit
+        a = waypoints[j]
+        b = waypoints[min(j + 1, len(waypoints) - 1)]
+        v.fail(f"{path}.waypoints", f"segment {j} ({a[0]:g}, {a[1]:g}) -> ({b[0]:g}, {b[1]:g}): "
+               f"the disc (radius {radius:g} m) overlaps a blocked cell or the map's edge "
+               f"(the nearest is {d:.3f} m from the segment)")
 
 
 def static_clearance(grid: Grid, xy) -> float:
@@ -423,6 +517,13 @@ def scenario_to_dict(scn: Scenario, *, map_file: str | None = None) -> dict:
 
 
 def _obstacle_to_dict(o: ObstacleSpec) -> dict:
+    if o.kind == "route":
+        d = {"kind": "route", "waypoints": [list(p) for p in o.waypoints], "speed": o.speed,
+             "radius": o.radius, "appear_at": o.appear_at, "at_end": o.at_end,
+             "reactive": o.reactive}
+        if o.reactive:
+            d["yield_gap"] = o.yield_gap
+        return d
     d = {"kind": o.kind, "position": list(o.position)}
     if o.kind in ("linear", "sinusoidal"):
         d["velocity"] = list(o.velocity)
