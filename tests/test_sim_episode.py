@@ -76,7 +76,7 @@ def test_a_world_cache_kept_across_calls_gives_the_same_rows(room):
     for _ in range(2):
         got = np_tree(batch_scenarios(few, few_routes, CFG, shapes=shapes, world_cache=cache))
         for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
-            assert np.array_equal(x, y)
+            assert np.array_equal(x, y, equal_nan=True)
     assert len(cache) == len({id(s.grid) for s in few})
     wider = dict(shapes, world=(shapes["world"][0] + 8, shapes["world"][1] + 8))
     big = batch_scenarios(few, few_routes, CFG, shapes=wider, world_cache=cache)
@@ -92,7 +92,7 @@ def test_same_scenario_alone_rerun_and_in_batch(room, room_out):
     a = np_tree(simulate_batch_jit(P, CFG, alone, max_steps=MAX_STEPS, keep_trajectory=True))
     b = np_tree(simulate_batch_jit(P, CFG, alone, max_steps=MAX_STEPS, keep_trajectory=True))
     for x, y, z in zip(jax.tree.leaves(a), jax.tree.leaves(b), jax.tree.leaves(room_out)):
-        assert np.array_equal(x, y)
+        assert np.array_equal(x, y, equal_nan=True)
         np.testing.assert_allclose(x[0], z[e], rtol=0, atol=TOL)
     # the other 63 episodes really are different runs
     mine = room_out.trajectory[e]
@@ -266,8 +266,10 @@ def obstacle_at(o, t):
     return x, y
 
 
-def recompute_clearance(scn, tr, radius):
-    static, obst = math.inf, math.inf
+def recompute_clearance(scn, tr, radius, substeps=40):
+    """Static clearance at the rows; obstacle clearance at the rows and at ``substeps`` points
+    of every step (the exact arc against the obstacle's motion law)."""
+    static, obst, dense = math.inf, math.inf, math.inf
     occ, res = scn.grid.occupancy, scn.grid.resolution
     for t, x, y in tr[:, :3]:
         static = min(static, squares_distance(occ, res, x, y) - radius)
@@ -275,18 +277,42 @@ def recompute_clearance(scn, tr, radius):
             if t >= o.appear_at - 1e-6:
                 ox, oy = obstacle_at(o, t)
                 obst = min(obst, math.hypot(x - ox, y - oy) - o.radius - radius)
-    return static, obst
+    appear = [o.appear_at for o in scn.obstacles]
+    for (t, x, y, th, _, _), (t1, _, _, _, v, w) in zip(tr[:-1], tr[1:]):
+        taus = [f * (t1 - t) for f in np.linspace(0.0, 1.0, substeps + 1)]
+        taus += [a - t for a in appear if t < a < t1]  # an obstacle's first instant
+        for tau in taus:
+            if abs(w) > 1e-9:
+                px = x + v / w * (math.sin(th + w * tau) - math.sin(th))
+                py = y - v / w * (math.cos(th + w * tau) - math.cos(th))
+            else:
+                px, py = x + v * tau * math.cos(th), y + v * tau * math.sin(th)
+            for o in scn.obstacles:
+                if t + tau >= o.appear_at - 1e-6:
+                    ox, oy = obstacle_at(o, t + tau)
+                    dense = min(dense, math.hypot(px - ox, py - oy) - o.radius - radius)
+    return static, obst, dense
 
 
 def test_min_clearance_matches_numpy_recomputation(room, room_out):
+    """Static: at the rows, exactly. Obstacles: the closest approach over each step, never
+    above the true one (a dense recomputation) and no more than the arc bound below it."""
     scns, _, _ = room
+    between = 0
     for e in range(0, 64, 4):
         tr = valid_rows(room_out, e)
-        static, obst = recompute_clearance(scns[e], tr, CFG.robot_radius)
+        static, at_rows, dense = recompute_clearance(scns[e], tr, CFG.robot_radius)
+        got = float(room_out.min_obstacle_clearance[e])
+        dt2 = CFG.dt ** 2 / 8.0  # the bounds on how far arcs stray from chords
+        slack = np.abs(tr[:, 4] * tr[:, 5]).max() * dt2 + max(
+            [abs(o.amplitude) * (2 * math.pi / o.period) ** 2 * dt2 for o in scns[e].obstacles],
+            default=0.0)
         assert room_out.min_static_clearance[e] == pytest.approx(static, abs=1e-4), e
-        assert room_out.min_obstacle_clearance[e] == pytest.approx(obst, abs=1e-4), e
-        assert room_out.min_clearance[e] == pytest.approx(min(static, obst), abs=1e-4), e
-        assert bool(room_out.collision[e]) == (min(static, obst) < 0), e
+        assert dense - 2 * slack - 1e-4 <= got <= dense + 1e-5, e  # chord error, then bound
+        between += got < at_rows - 1e-4
+        assert room_out.min_clearance[e] == pytest.approx(min(static, got), abs=1e-6), e
+        assert bool(room_out.collision[e]) == (min(static, got) < 0), e
+    assert between > 0  # the closest approach does fall between rows in some episodes
 
 
 def test_path_length_and_turn_metrics_match_the_trajectory(room_out):

@@ -696,6 +696,25 @@ def start_clearances(s: Scenario, config: DWAConfig) -> tuple[float, float | Non
     return static, obst
 
 
+def obstacle_lists(rows, n: int) -> list:
+    """A result's ``obstacles``: per trajectory row, per obstacle (the first ``n`` slots of
+    ``rows``, (T, K, 2) with NaN while absent) ``[x, y]`` or None."""
+    rows = np.asarray(rows, np.float64)[:, :n]
+    return [[None if np.isnan(p[0]) else [float(p[0]), float(p[1])] for p in row]
+            for row in rows]
+
+
+def start_obstacles(s: Scenario) -> list:
+    """The obstacles' row at t = 0 (``[x, y]`` or None while absent)."""
+    from jaxnav.sim.obstacles import obstacle_positions, obstacles_present, tracks_from_specs
+    if not s.obstacles:
+        return []
+    tr = tracks_from_specs(s.obstacles, len(s.obstacles))
+    pos = np.asarray(obstacle_positions(tr, 0.0), np.float32)
+    pos[~np.asarray(obstacles_present(tr, 0.0))] = np.nan
+    return obstacle_lists(pos[None], len(s.obstacles))[0]
+
+
 def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
     # Nothing moves: the robot stands at the start; report its clearance there at t = 0.
     static, obst = start_clearances(s, cfg)
@@ -705,6 +724,8 @@ def _no_path_result(s, i, planner, p, cfg, pl, keep_trajectory):
         "path_length": 0.0, "min_clearance": min(static, obst) if obst is not None else static,
         "steps": 0, "compute_time_s": pl.plan_time_s,
         "trajectory": [[0.0, *map(float, s.start), 0.0, 0.0]] if keep_trajectory else None,
+        "obstacles": [start_obstacles(s)] if keep_trajectory else None,
+        "collision_at_fault": False,
         "stuck": False, "truncated": False, "recovering_steps": 0, "max_stall_s": 0.0,
         "replans": 0, "replan_failures": 0, "recovery_turn_steps": 0,
         "recovery_back_off_steps": 0, "recovery_wait_steps": 0,
@@ -730,6 +751,9 @@ def _result(s, i, planner, p, cfg, pl, out, e, keep_trajectory, share):
         "compute_time_s": pl.plan_time_s + share,
         "trajectory": (np.asarray(out.trajectory[e][:steps + 1], np.float64).tolist()
                        if keep_trajectory else None),
+        "obstacles": (obstacle_lists(out.obstacle_rows[e][:steps + 1], len(s.obstacles))
+                      if keep_trajectory else None),
+        "collision_at_fault": bool(out.collision_at_fault[e]),
         "stuck": bool(out.stuck[e]), "truncated": bool(out.truncated[e]),
         "recovering_steps": int(out.recovering_steps[e]), "max_stall_s": f("max_stall_s"),
         "replans": int(out.replans[e]),

@@ -69,13 +69,22 @@ import numpy as np
 
 from jaxnav.dwa.types import DWAConfig, DWAParams, RobotState, StaticWorld
 from jaxnav.errors import ConfigError
-from jaxnav.sim.clearance import exact_static_distance, obstacle_gaps, row_blocked_neighbours
+from jaxnav.sim.clearance import (
+    exact_static_distance,
+    obstacle_gaps,
+    row_blocked_neighbours,
+    swept_obstacle_gaps,
+)
 from jaxnav.sim.obstacles import (
+    AgentState,
     ObstacleTracks,
+    initial_agents,
     obstacle_positions,
     obstacles_present,
+    route_points,
     sense,
     tracks_from_specs,
+    yield_holds,
 )
 from jaxnav.sim.scenario import Scenario
 
@@ -85,6 +94,12 @@ RUNNING, GOAL, COLLISION, TIMEOUT, NO_PATH = range(5)
 
 #: Columns of a trajectory row.
 TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "v", "omega")
+#: How the robot senses dynamic obstacles (``SimOptions.sensing``): within range and in line of
+#: sight of its centre, or within range only.
+SENSING = ("line_of_sight", "range")
+#: m/s: a collision counts as the robot's fault when it was moving faster than this at the start
+#: of the step of first contact (a wall contact always does).
+AT_FAULT_SPEED = 0.05
 
 
 @dataclass(frozen=True)
@@ -104,8 +119,12 @@ class SimOptions:
     # (step 3 of the module docstring; None = never)
     stall_retarget_s: float | None = 2.0
     retarget_samples: int = 32  # points on each robot -> carrot segment for that test
+    sensing: str = "line_of_sight"  # one of SENSING
 
     def __post_init__(self):
+        if self.sensing not in SENSING:
+            raise ConfigError(f"must be one of {', '.join(SENSING)}, got {self.sensing!r}",
+                              field="sensing")
         for name in ("stuck_window_s", "stuck_progress_m"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -178,6 +197,8 @@ class SimCarry(NamedTuple):
     route_origin: jax.Array  # shape=(2,), float32, m: where the route starts (start or replan)
     replans: jax.Array  # shape=(), int32: routes replaced by replanning
     recovery_modes: jax.Array  # shape=(4,), int32: steps per RECOVERY_MODES code ([0] unused)
+    agents: AgentState  # route agents' held steps (K,) and whether they walked last step (K,)
+    at_fault: jax.Array  # shape=(), bool: the contact that ended the episode is the robot's
 
 
 class EpisodeOutput(NamedTuple):
@@ -203,8 +224,12 @@ class EpisodeOutput(NamedTuple):
     recovery_turn_steps: jax.Array  # shape=(), int32: recovery steps turning toward the target
     recovery_back_off_steps: jax.Array  # shape=(), int32: recovery steps backing off
     recovery_wait_steps: jax.Array  # shape=(), int32: recovery steps waiting / evading
+    collision_at_fault: jax.Array  # shape=(), bool: a collision with the robot moving
+    # (|v| > AT_FAULT_SPEED at the start of the step of first contact) or with the static map
     trajectory: jax.Array | None  # shape=(max_steps+1, 6), float32: t, x, y, theta, v, omega
     trajectory_valid: jax.Array | None  # shape=(max_steps+1,), bool: rows 0..steps
+    obstacle_rows: jax.Array | None = None  # shape=(max_steps+1, K, 2), float32 m: obstacle
+    # centres at each trajectory row, NaN while absent
 
 
 # ------------------------------------------------------------------------------- batching
@@ -272,7 +297,8 @@ def batch_shapes(scenarios: Sequence[Scenario], key_nodes_list, *, subdivide=Non
     return {"map": (up(max(hs)), up(max(ws))),
             "world": (up(max(h * k for h, k in zip(hs, subs))),
                       up(max(w * k for w, k in zip(ws, subs)))),
-            "key_nodes": up(max(ms))}
+            "key_nodes": up(max(ms)),
+            "waypoints": up(max(route_points(s.obstacles) for s in scenarios))}
 
 
 def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWAConfig, *,
@@ -304,6 +330,7 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
                           field="key_nodes_list")
     shapes = shapes or batch_shapes(scenarios, key_nodes_list, subdivide=subdivide)
     (h, w), world_shape, m = shapes["map"], shapes["world"], shapes["key_nodes"]
+    n_wp = shapes.get("waypoints") or max(route_points(s.obstacles) for s in scenarios)
     dt = config.dt
     cache = {} if world_cache is None else world_cache  # by grid: many scenarios on one map
     cols = {name: [] for name in EpisodeBatch._fields}
@@ -338,7 +365,7 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         cols["key_nodes"].append(nodes.astype(np.float32))
         cols["n_key_nodes"].append(np.int32(len(route)))
         cols["key_mask"].append(np.arange(m) < len(route))
-        cols["tracks"].append(tracks_from_specs(s.obstacles, config.max_obstacles))
+        cols["tracks"].append(tracks_from_specs(s.obstacles, config.max_obstacles, n_wp))
         cols["time_limit"].append(np.float32(s.time_limit))
         cols["step_limit"].append(np.int32(math.ceil(s.time_limit / dt - 1e-6)))
         cols["robot_radius"].append(np.float32(config.robot_radius))
@@ -557,14 +584,26 @@ def _takes_speed_limit(controller) -> bool:
         return False
 
 
-def _clearances(xy, t, episode: EpisodeBatch):
-    """Disc clearance (m) to the static map and to the present obstacles at time ``t``."""
-    r = episode.robot_radius
-    static = exact_static_distance(xy, episode.blocked_left, episode.blocked_right,
-                                   episode.resolution) - r
+def static_clearance_at(xy, episode: EpisodeBatch):
+    """Exact disc clearance (m) of the robot at ``xy`` (2,) to the static map."""
+    return exact_static_distance(xy, episode.blocked_left, episode.blocked_right,
+                                 episode.resolution) - episode.robot_radius
+
+
+def clearances_at(xy, t, episode: EpisodeBatch, agents: AgentState | None = None, dt=0.1):
+    """Disc clearance (m) to the static map and to the obstacles present at time ``t``
+    (route agents placed by ``agents``), at that instant."""
     tr = episode.tracks
-    gaps = obstacle_gaps(xy, obstacle_positions(tr, t), tr.radius, obstacles_present(tr, t))
-    return static, jnp.min(gaps, initial=jnp.inf) - r
+    gaps = obstacle_gaps(xy, obstacle_positions(tr, t, agents, dt), tr.radius,
+                         obstacles_present(tr, t, agents, dt))
+    return static_clearance_at(xy, episode), jnp.min(gaps, initial=jnp.inf) - episode.robot_radius
+
+
+def obstacle_row(episode: EpisodeBatch, t, agents: AgentState, dt) -> jax.Array:
+    """Obstacle centres ``(K, 2)`` m at ``t``, NaN while absent (a row of ``obstacle_rows``)."""
+    tr = episode.tracks
+    pos = obstacle_positions(tr, t, agents, dt)
+    return jnp.where(obstacles_present(tr, t, agents, dt)[:, None], pos, jnp.nan)
 
 
 def _goal_tolerance(params: DWAParams, episode: EpisodeBatch):
@@ -576,7 +615,8 @@ def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> S
     episode = jax.tree.map(jnp.asarray, episode)
     start = jnp.asarray(episode.start, jnp.float32)
     xy = start[:2]
-    static, obst = _clearances(xy, jnp.float32(0.0), episode)
+    agents = initial_agents(episode.tracks)
+    static, obst = clearances_at(xy, jnp.float32(0.0), episode, agents, config.dt)
     at_goal = _norm(xy - episode.goal) <= _goal_tolerance(params, episode)
     reason = jnp.where(jnp.minimum(static, obst) < 0, COLLISION,
                        jnp.where(at_goal, GOAL, RUNNING)).astype(jnp.int32)
@@ -591,7 +631,8 @@ def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> S
                     cum_dheading=f0, recovering_steps=jnp.int32(0), best_remaining=remaining,
                     last_progress_t=f0, max_stall=f0, key_nodes=nodes, n_key_nodes=n,
                     route_origin=xy, replans=jnp.int32(0),
-                    recovery_modes=jnp.zeros(4, jnp.int32))
+                    recovery_modes=jnp.zeros(4, jnp.int32), agents=agents,
+                    at_fault=static < 0)
 
 
 def _row(carry: SimCarry, dt: float):
@@ -601,7 +642,8 @@ def _row(carry: SimCarry, dt: float):
 
 def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry: SimCarry,
              max_steps: int, options: SimOptions = SimOptions()):
-    """One control step of one episode. Returns ``(carry, (row (6,), row_valid ()))``; a done
+    """One control step of one episode. Returns ``(carry, (row (6,), row_valid (), obstacles
+    (K, 2)))``: the new trajectory row and the obstacle centres then (NaN while absent); a done
     episode (or one at ``max_steps``) comes back unchanged with ``row_valid`` False."""
     from jaxnav.dwa import dwa_step, integrate
     controller = options.controller or dwa_step
@@ -618,7 +660,10 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         i = _advance(i, xy, nodes, n, carry.route_origin, params.key_node_switch, world, need,
                      options.los_samples)
     t = carry.k.astype(jnp.float32) * dt
-    sensed = sense(episode.tracks, t, xy, config.sensor_range)
+    agents = carry.agents
+    los = options.sensing == "line_of_sight"
+    sensed = sense(episode.tracks, t, xy, config.sensor_range, agents, dt,
+                   episode.blocked_right if los else None, episode.resolution if los else None)
     # The carrot stays beyond the rollouts' ends (the heading term looks back from there).
     ahead = params.lookahead + jnp.abs(carry.robot.velocity[0]) * (config.horizon * dt)
     lookahead = jnp.where(params.lookahead > 0, ahead, 0.0)
@@ -642,9 +687,15 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     k1 = carry.k + 1
     t1 = k1.astype(jnp.float32) * dt
     new_xy = new_pose[:2]
-    static, obst = _clearances(new_xy, t1, episode)
+    # Agents decide with the robot where it was at the start of the step.
+    hold = yield_holds(episode.tracks, t, agents, xy, episode.robot_radius, dt)
+    agents1 = AgentState(agents.held_steps + hold.astype(jnp.int32), ~hold)
+    static = static_clearance_at(new_xy, episode)
+    swept = swept_obstacle_gaps(xy, new_xy, v, omega, t, dt, episode.tracks, agents, hold)
+    obst = jnp.min(swept, initial=jnp.inf) - episode.robot_radius
     reached = _norm(new_xy - episode.goal) <= _goal_tolerance(params, episode)
     collided = jnp.minimum(static, obst) < 0
+    at_fault = collided & ((static < 0) | (jnp.abs(carry.robot.velocity[0]) > AT_FAULT_SPEED))
     timeout = k1 >= episode.step_limit
     reason = jnp.where(collided, COLLISION,
                        jnp.where(reached, GOAL, jnp.where(timeout, TIMEOUT, RUNNING)))
@@ -669,12 +720,16 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         best_remaining=jnp.where(progressed, remaining, carry.best_remaining),
         last_progress_t=last_t, max_stall=jnp.maximum(carry.max_stall, t1 - last_t),
         key_nodes=nodes, n_key_nodes=n, route_origin=carry.route_origin, replans=carry.replans,
-        recovery_modes=modes)
+        recovery_modes=modes, agents=agents1, at_fault=at_fault)
     carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
-    return carry, (_row(carry, dt), active)
+    return carry, (_row(carry, dt), active, obstacle_row(episode, carry.k.astype(jnp.float32) * dt,
+                                                         carry.agents, dt))
 
 
-def _finish(params, config, episode, carry: SimCarry, options: SimOptions, rows, valid):
+def finish_episode(params, config, episode, carry: SimCarry, options: SimOptions, rows=None,
+                   valid=None, obstacle_rows=None) -> EpisodeOutput:
+    """The :class:`EpisodeOutput` of an episode whose last state is ``carry`` (with its
+    trajectory ``rows``, ``valid`` and ``obstacle_rows`` when kept)."""
     dt = config.dt
     truncated = ~carry.done
     reason = jnp.where(truncated, TIMEOUT, carry.reason).astype(jnp.int32)
@@ -692,7 +747,9 @@ def _finish(params, config, episode, carry: SimCarry, options: SimOptions, rows,
         truncated=truncated, replans=carry.replans,
         recovery_turn_steps=carry.recovery_modes[1],
         recovery_back_off_steps=carry.recovery_modes[2],
-        recovery_wait_steps=carry.recovery_modes[3], trajectory=rows, trajectory_valid=valid)
+        recovery_wait_steps=carry.recovery_modes[3],
+        collision_at_fault=(reason == COLLISION) & carry.at_fault, trajectory=rows,
+        trajectory_valid=valid, obstacle_rows=obstacle_rows)
 
 
 def run_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max_steps: int,
@@ -711,18 +768,21 @@ def run_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max
     """
     episode = jax.tree.map(jnp.asarray, episode)  # NumPy leaves work eagerly too
     carry0 = init_carry(params, config, episode)
+    dt = config.dt
 
     def body(carry, _):
-        carry, (row, valid) = sim_step(params, config, episode, carry, max_steps, options)
-        return carry, ((row, valid) if keep_trajectory else None)
+        carry, ys = sim_step(params, config, episode, carry, max_steps, options)
+        return carry, (ys if keep_trajectory else None)
 
     if not options.early_exit:
         carry, ys = jax.lax.scan(body, carry0, None, length=max_steps)
-        rows, valid = ys if keep_trajectory else (None, None)
+        rows, valid, orows = ys if keep_trajectory else (None, None, None)
     else:
         s = options.block_steps
         n_blocks = -(-max_steps // s)
-        buf = (jnp.zeros((n_blocks * s, 6), jnp.float32), jnp.zeros((n_blocks * s,), bool))
+        k = episode.tracks.kind.shape[-1]
+        buf = (jnp.zeros((n_blocks * s, 6), jnp.float32), jnp.zeros((n_blocks * s,), bool),
+               jnp.zeros((n_blocks * s, k, 2), jnp.float32))
 
         def cond(state):
             b, carry, _ = state
@@ -732,20 +792,27 @@ def run_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, max
             b, carry, buf = state
             carry, ys = jax.lax.scan(body, carry, None, length=s)
             if keep_trajectory:
-                buf = (jax.lax.dynamic_update_slice(buf[0], ys[0], (b * s, 0)),
-                       jax.lax.dynamic_update_slice(buf[1], ys[1], (b * s,)))
+                buf = tuple(jax.lax.dynamic_update_slice(x, y, (b * s,) + (0,) * (y.ndim - 1))
+                            for x, y in zip(buf, ys))
             return b + 1, carry, buf
 
         _, carry, buf = jax.lax.while_loop(cond, block, (jnp.int32(0), carry0, buf))
-        rows, valid = (buf[0][:max_steps], buf[1][:max_steps]) if keep_trajectory else (None, None)
+        rows, valid, orows = ((buf[0][:max_steps], buf[1][:max_steps], buf[2][:max_steps])
+                              if keep_trajectory else (None, None, None))
         if keep_trajectory:
             # Rows of blocks never run are zeros; fill them with the frozen final state.
-            rows = jnp.where((jnp.arange(max_steps) < carry.k)[:, None], rows,
-                             _row(carry, config.dt)[None, :])
+            ran = jnp.arange(max_steps) < carry.k
+            rows = jnp.where(ran[:, None], rows, _row(carry, dt)[None, :])
+            orows = jnp.where(ran[:, None, None], orows, _final_obstacles(episode, carry, dt)[None])
     if keep_trajectory:
-        rows = jnp.concatenate([_row(carry0, config.dt)[None], rows])
+        rows = jnp.concatenate([_row(carry0, dt)[None], rows])
         valid = jnp.concatenate([jnp.ones((1,), bool), valid])
-    return _finish(params, config, episode, carry, options, rows, valid)
+        orows = jnp.concatenate([_final_obstacles(episode, carry0, dt)[None], orows])
+    return finish_episode(params, config, episode, carry, options, rows, valid, orows)
+
+
+def _final_obstacles(episode, carry: SimCarry, dt):
+    return obstacle_row(episode, carry.k.astype(jnp.float32) * dt, carry.agents, dt)
 
 
 # ------------------------------------------------------------------------------- batches
@@ -783,16 +850,19 @@ def _block_fns(config: DWAConfig, max_steps: int, options: SimOptions, keep_traj
     def block(params, batch, carry):
         def one(e, c):
             def body(c, _):
-                c, (row, valid) = sim_step(params, config, e, c, max_steps, options)
-                return c, ((row, valid) if keep_trajectory else None)
+                c, ys = sim_step(params, config, e, c, max_steps, options)
+                return c, (ys if keep_trajectory else None)
             return jax.lax.scan(body, c, None, length=s)
         return jax.vmap(one)(batch, carry)
 
     def finish(params, batch, carry):
-        return jax.vmap(lambda e, c: _finish(params, config, e, c, options, None, None))(
-            batch, carry)
+        return jax.vmap(lambda e, c: finish_episode(params, config, e, c, options))(batch, carry)
 
-    return jax.jit(init), jax.jit(block), jax.jit(finish)
+    def frozen(batch, carry):  # the trajectory row and obstacle centres of each final state
+        return jax.vmap(lambda e, c: (_row(c, config.dt),
+                                      _final_obstacles(e, c, config.dt)))(batch, carry)
+
+    return jax.jit(init), jax.jit(block), jax.jit(finish), jax.jit(frozen)
 
 
 def run_blocks(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_steps: int, *,
@@ -807,7 +877,8 @@ def run_blocks(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_st
     (``key_nodes``, ``n_key_nodes``, ``route_origin``, ``key_index``) of some episodes there.
     Stops when every episode is done or ``max_steps`` have run.
     """
-    init, block, finish = _block_fns(config, int(max_steps), options, bool(keep_trajectory))
+    init, block, finish, frozen = _block_fns(config, int(max_steps), options,
+                                             bool(keep_trajectory))
     s = options.block_steps
     n_blocks = -(-int(max_steps) // s)
     carry = init(params, batch)
@@ -828,19 +899,24 @@ def run_blocks(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_st
     if not keep_trajectory:
         return out
     e = int(np.shape(batch.start)[0])
+    k = int(np.shape(batch.tracks.kind)[1])
     rows = np.zeros((e, n_blocks * s, 6), np.float32)
     valid = np.zeros((e, n_blocks * s), bool)
+    orows = np.zeros((e, n_blocks * s, k, 2), np.float32)
     ran = sum(p[1].shape[1] for p in parts)
     rows[:, :ran] = np.concatenate([p[0] for p in parts], axis=1)
     valid[:, :ran] = np.concatenate([p[1] for p in parts], axis=1)
-    rows, valid = rows[:, :max_steps], valid[:, :max_steps]
-    final = np.asarray(jax.vmap(lambda c: _row(c, config.dt))(carry))  # shape=(E, 6)
-    rows = np.where((np.arange(max_steps)[None, :] < np.asarray(carry.k)[:, None])[..., None],
-                    rows, final[:, None, :])
-    first = np.asarray(jax.vmap(lambda c: _row(c, config.dt))(carry0))
+    orows[:, :ran] = np.concatenate([p[2] for p in parts], axis=1)
+    rows, valid, orows = rows[:, :max_steps], valid[:, :max_steps], orows[:, :max_steps]
+    final, final_obst = jax.tree.map(np.asarray, frozen(batch, carry))
+    stepped = np.arange(max_steps)[None, :] < np.asarray(carry.k)[:, None]  # shape=(E, S)
+    rows = np.where(stepped[..., None], rows, final[:, None, :])
+    orows = np.where(stepped[..., None, None], orows, final_obst[:, None])
+    first, first_obst = jax.tree.map(np.asarray, frozen(batch, carry0))
     rows = np.concatenate([first[:, None, :], rows], axis=1)
+    orows = np.concatenate([first_obst[:, None], orows], axis=1)
     valid = np.concatenate([np.ones((e, 1), bool), valid], axis=1)
-    return out._replace(trajectory=rows, trajectory_valid=valid)
+    return out._replace(trajectory=rows, trajectory_valid=valid, obstacle_rows=orows)
 
 
 def _pad_chunk(chunk: EpisodeBatch, size: int) -> EpisodeBatch:

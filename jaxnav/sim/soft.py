@@ -336,11 +336,11 @@ def _remaining_route(xy, key_index, nodes, n):
     return _norm(xy - nodes[key_index]) + rest
 
 
-def _current_clearance(xy, t, episode: EpisodeBatch):
+def _current_clearance(xy, t, episode: EpisodeBatch, agents, dt):
     """Exact disc clearance (m) at ``xy`` and time ``t``: static squares and present discs (the
     hard episode's own measurement)."""
-    from jaxnav.sim.episode import _clearances
-    static, obstacles = _clearances(xy, t, episode)
+    from jaxnav.sim.episode import clearances_at
+    static, obstacles = clearances_at(xy, t, episode, agents, dt)
     return jnp.minimum(static, obstacles)
 
 
@@ -405,7 +405,7 @@ def soft_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, ma
         rem = _remaining_route(xy, new.key_index, getattr(new, "key_nodes", nodes),
                                getattr(new, "n_key_nodes", n))
         if options.clearance_penalty:
-            clr = _current_clearance(xy, new.k.astype(jnp.float32) * dt, episode)
+            clr = _current_clearance(xy, new.k.astype(jnp.float32) * dt, episode, new.agents, dt)
         else:
             clr = jnp.float32(0.0)
         ys = (new.robot.pose, new.robot.velocity, new.min_static, new.min_obstacle, gmin, gd,

@@ -352,7 +352,7 @@ def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
     import jax.numpy as jnp
 
     from jaxnav.sim import episode as ep_mod
-    finish_one = getattr(ep_mod, "finish_episode", None) or ep_mod._finish
+    finish_one = ep_mod.finish_episode
 
     def advance(params, batch, carry, fresh):
         def one(p, e, c, new):
