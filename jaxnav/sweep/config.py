@@ -3,7 +3,7 @@
 A sweep file (see ``sweeps/*.toml`` for commented examples)::
 
     [scenarios]                      # what to drive on
-    generator = "warehouse"          # warehouse | uniform | barn ... or: files = "dir/*.json"
+    generator = "warehouse"          # warehouse | uniform | traffic | barn, or files = "*.json"
     count = 2000
     seed = 0
     [planner]
@@ -60,7 +60,7 @@ from jaxnav.errors import ConfigError
 #: Every DWAParams field a sweep may vary, and its default (the paper's baseline).
 PARAM_NAMES: tuple[str, ...] = DWAParams._fields
 
-GENERATORS = ("warehouse", "uniform", "barn")
+GENERATORS = ("warehouse", "uniform", "traffic", "barn")
 PLANNERS = ("improved", "traditional")
 #: How the improved A*'s smoothing safety distance D is chosen (``[planner]
 #: astar_safety_distance``): "safety_distance" = the point's DWAParams.safety_distance (so sweeping
@@ -83,7 +83,7 @@ NOT_DIFFERENTIABLE = ("goal_tolerance", "key_node_switch")
 #: Per-episode metrics an objective may weigh; all are numeric (booleans count as 0/1). The
 #: evaluator adapter (:mod:`jaxnav.sweep.evaluate`) guarantees each is a column of the results.
 EPISODE_METRICS: tuple[str, ...] = (
-    "success", "collision", "timeout", "stuck", "no_path", "truncated",
+    "success", "collision", "collision_at_fault", "timeout", "stuck", "no_path", "truncated",
     "travel_time", "path_length", "min_clearance", "min_static_clearance",
     "min_obstacle_clearance", "steps", "recovering_steps", "max_stall_s", "turn_angle_deg",
     "final_goal_distance", "plan_length", "plan_expanded", "key_nodes",
@@ -519,7 +519,8 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
                               file=v.file, field="scenarios.files")
         return ScenarioSpec(files=tuple(matches), pattern=pattern)
     if "generator" not in t:
-        raise ConfigError("give a generator (warehouse|uniform|barn) or files", file=v.file,
+        raise ConfigError("give a generator (warehouse|uniform|traffic|barn) or files",
+                          file=v.file,
                           field="scenarios.generator")
     gen = t["generator"]
     v.choice(gen, "scenarios.generator", GENERATORS)
@@ -531,7 +532,8 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
     options = t.get("options", {})
     v.table(options, "scenarios.options")
     if options and gen == "barn":
-        v.fail("the barn worlds take no generator options (only warehouse and uniform do)",
+        v.fail("the barn worlds take no generator options (warehouse, uniform and traffic "
+               "do)",
                "scenarios.options")
     _check_options(v, gen, options)
     data_dir = None
@@ -563,11 +565,13 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
 
 
 # ------------------------------------------------------------------------------ generator options
-# [scenarios.options]: keyword arguments of jaxnav.sim.generator.generate_scenarios and of the
-# map generator it calls (jaxnav.maps.warehouse / uniform), each with its type: ("number", lo,
-# strict) = a finite number >= lo (> lo if strict); ("int", lo); ("bool",); ("pair", positive,
-# ordered) = two finite numbers (each > 0 if positive; low <= high if ordered); ("count_pair",) =
-# two integers 0 <= low <= high; ("choice", options); ("cells",) = a list of [x, y] integer cells.
+# [scenarios.options]: keyword arguments of jaxnav.sim.generator.generate_scenarios (for traffic:
+# jaxnav.sim.traffic.traffic_scenarios) and of the map generator it calls (jaxnav.maps.warehouse
+# / uniform), each with its type: ("number", lo, strict) = a finite number >= lo (> lo if
+# strict); ("int", lo); ("bool",); ("pair", positive, ordered) = two finite numbers (each > 0 if
+# positive, else >= 0 if positive is "nonneg"; low <= high if ordered); ("count_pair",) = two
+# integers 0 <= low <= high; ("choice", options); ("choices", options) = a non-empty list of
+# them; ("cells",) = a list of [x, y] integer cells.
 # The generators check ranges too (errors mapped to scenarios.options.NAME by
 # jaxnav.sweep.evaluate.load_scenarios); checking types here catches what they would let through
 # (a string is truthy, [1.5] is not a number) and fails before anything runs.
@@ -581,6 +585,22 @@ _GENERATE_OPTIONS: dict[str, tuple] = {
     "goal_tolerance": ("number", 0.0, True), "max_tries": ("int", 1),
     "appear_clearance": ("number", 0.0, False), "pass_margin": ("number", 0.0, False),
     "wall_margin": ("number", 0.0, False), "with_labels": ("bool",),
+}
+_TRAFFIC_OPTIONS: dict[str, tuple] = {
+    "n_agents": ("count_pair",), "person_share": ("fraction",),
+    "person_radius": ("pair", True, True), "person_speed": ("pair", True, True),
+    "person_reactive": ("fraction",), "vehicle_radius": ("pair", True, True),
+    "vehicle_speed": ("pair", True, True), "vehicle_reactive": ("fraction",),
+    "yield_gap": ("pair", "nonneg", True),
+    "encounters": ("choices", ("crossing", "head_on", "overtaking", "passing")),
+    "nominal_speed": ("pair", True, True), "lead_s": ("pair", True, True),
+    "stay_share": ("fraction",), "robot_radius": ("number", 0.0, True),
+    "v_max": ("number", 0.0, True), "a_max": ("number", 0.0, True),
+    "omega_max": ("number", 0.0, True), "clearance_margin": ("number", 0.0, False),
+    "min_distance_m": ("number", 0.0, False), "time_base_s": ("number", 0.0, False),
+    "time_factor": ("number", 0.0, False), "goal_tolerance": ("number", 0.0, True),
+    "solve_margin": ("number", 0.0, False), "redraws": ("int", 1), "max_tries": ("int", 1),
+    "with_labels": ("bool",),
 }
 _MAP_OPTIONS: dict[str, dict[str, tuple]] = {
     "warehouse": {
@@ -600,15 +620,18 @@ _MAP_OPTIONS: dict[str, dict[str, tuple]] = {
 
 
 def generator_options(generator: str) -> dict[str, tuple]:
-    """The ``[scenarios.options]`` a ``warehouse`` or ``uniform`` sweep may set, with their types
-    (see ``_GENERATE_OPTIONS``)."""
+    """The ``[scenarios.options]`` a ``warehouse``, ``uniform`` or ``traffic`` sweep may set,
+    with their types (see ``_GENERATE_OPTIONS``); traffic scenarios are on warehouse maps."""
+    if generator == "traffic":
+        return {**_TRAFFIC_OPTIONS, **_MAP_OPTIONS["warehouse"]}
     return {**_GENERATE_OPTIONS, **_MAP_OPTIONS[generator]}
 
 
 def check_generator_options(generator: str, options: dict, *, field: str = "option",
                             file=None) -> None:
     """Check generator keyword options (``jaxnav generate --option``, ``[scenarios.options]``)
-    as a sweep does: each known to the ``warehouse`` or ``uniform`` generator and of its type.
+    as a sweep does: each known to the ``warehouse``, ``uniform`` or ``traffic`` generator and
+    of its type.
     Errors are :class:`ConfigError` naming ``field NAME`` (``--option speed``)."""
     _check_options(_Validator(file), generator, options, prefix=field + " ")
 
@@ -617,7 +640,7 @@ def _check_options(v: _Validator, gen: str, options: dict,
                    prefix: str = "scenarios.options.") -> None:
     """Each ``[scenarios.options]`` key known to the generator and of its type (errors name
     ``prefix + NAME``)."""
-    if gen not in _MAP_OPTIONS:
+    if gen not in _MAP_OPTIONS and gen != "traffic":
         return
     known = generator_options(gen)
     for name, x in options.items():
@@ -646,6 +669,11 @@ def _check_options(v: _Validator, gen: str, options: dict,
                        key)
         elif tag == "choice":
             v.choice(x, key, kind[1])
+        elif tag == "choices":
+            if not isinstance(x, list) or not x:
+                v.fail(f"must be a non-empty list of {', '.join(kind[1])}, got {x!r}", key)
+            for i, y in enumerate(x):
+                v.choice(y, f"{key}[{i}]", kind[1])
         elif tag in ("pair", "count_pair"):
             if not isinstance(x, list) or len(x) != 2:
                 v.fail(f"must be a pair [low, high] of "
@@ -657,7 +685,9 @@ def _check_options(v: _Validator, gen: str, options: dict,
                 continue
             a, b = (v.number(y, f"{key}[{i}]") for i, y in enumerate(x))
             for i, y in enumerate((a, b)):
-                if kind[1] and y <= 0:
+                if kind[1] == "nonneg" and y < 0:
+                    v.fail(f"must be >= 0, got {y:g}", f"{key}[{i}]")
+                elif kind[1] is True and y <= 0:
                     v.fail(f"must be > 0, got {y:g}", f"{key}[{i}]")
             if kind[2] and a > b:
                 v.fail(f"low ({a:g}) > high ({b:g})", key)

@@ -689,6 +689,7 @@ class SimEvaluator:
             reason = np.asarray(res.reason)
             out["success"][idx] = res.success
             out["collision"][idx] = res.collision
+            out["collision_at_fault"][idx] = res.collision_at_fault
             out["timeout"][idx] = reason == REASONS.index("timeout")
             out["reason"][idx] = np.asarray(REASONS, dtype=object)[reason]
             for name in ("stuck", "truncated", "travel_time", "path_length", "min_clearance",
@@ -855,7 +856,8 @@ def _empty_metrics(n: int) -> dict:
     f = lambda: np.zeros(n, np.float64)
     i = lambda: np.zeros(n, np.int64)
     return {
-        "success": b(), "collision": b(), "timeout": b(), "stuck": b(), "no_path": b(),
+        "success": b(), "collision": b(), "collision_at_fault": b(), "timeout": b(),
+        "stuck": b(), "no_path": b(),
         "truncated": b(), "reason": np.full(n, "no_path", dtype=object),
         "travel_time": f(), "path_length": f(), "min_clearance": f(),
         "min_static_clearance": f(), "min_obstacle_clearance": np.full(n, np.nan),

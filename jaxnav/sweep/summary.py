@@ -14,6 +14,7 @@ column                       meaning
 episodes                     episodes evaluated for the point
 success_rate                 fraction of episodes with reason ``goal``
 collision_rate               fraction with a collision
+collision_at_fault_rate      fraction with a collision while the robot moved, or with a wall
 timeout_rate                 fraction that ran out of time (``reason == "timeout"``)
 stuck_rate                   fraction flagged ``stuck`` (if the simulator reports it)
 no_path_rate                 fraction where the global planner found no path
@@ -77,6 +78,7 @@ def summarise(df):
             episodes=n,
             success_rate=_rate(g, "success"),
             collision_rate=_rate(g, "collision"),
+            collision_at_fault_rate=_rate(g, "collision_at_fault"),
             timeout_rate=float((g["reason"] == "timeout").mean()) if "reason" in g
             else _rate(g, "timeout"),
             stuck_rate=_rate(g, "stuck"),

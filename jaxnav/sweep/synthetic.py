@@ -56,6 +56,7 @@ class SyntheticEvaluator:
         steps = np.round(travel_time / 0.1).astype(np.int64)
         out = {
             "success": success, "collision": collision, "timeout": timeout,
+            "collision_at_fault": collision & (u > 0.95),
             "stuck": timeout & (u > 0.8), "no_path": np.zeros_like(success),
             "truncated": np.zeros_like(success),
             "reason": reason.astype(object),
