@@ -13,7 +13,7 @@ from jaxnav.sim.api import (
                             register_pipeline,
                             simulate,
 )
-from jaxnav.sim.clearance import exact_static_distance, row_blocked_neighbours
+from jaxnav.sim.clearance import exact_static_distance, row_blocked_neighbours, swept_obstacle_gaps
 from jaxnav.sim.episode import (
                             REASONS,
                             TRAJECTORY_COLUMNS,
@@ -23,6 +23,7 @@ from jaxnav.sim.episode import (
                             SimOptions,
                             batch_scenarios,
                             batch_shapes,
+                            finish_episode,
                             init_carry,
                             robot_config,
                             route_nodes,
@@ -38,13 +39,16 @@ from jaxnav.sim.episode import (
 )
 from jaxnav.sim.generator import generate_scenarios, write_scenarios
 from jaxnav.sim.obstacles import (
+                            AgentState,
                             ObstacleTracks,
                             obstacle_positions,
                             obstacle_velocities,
                             obstacles_present,
                             sense,
                             tracks_from_specs,
+                            yield_holds,
 )
+from jaxnav.sim.sensing import line_of_sight
 from jaxnav.sim.scenario import (
                             FORMAT,
                             OBSTACLE_KINDS,
@@ -57,13 +61,13 @@ from jaxnav.sim.scenario import (
 )
 
 __all__ = [
-    "FORMAT", "OBSTACLE_KINDS", "REASONS", "TRAJECTORY_COLUMNS", "EpisodeBatch", "EpisodeOutput",
+    "AgentState", "FORMAT", "OBSTACLE_KINDS", "REASONS", "TRAJECTORY_COLUMNS", "EpisodeBatch", "EpisodeOutput",
     "GlobalPlan", "ObstacleSpec", "ObstacleTracks", "Pipeline", "Scenario", "SimCarry",
     "SimOptions", "as_params", "batch_scenarios", "batch_shapes", "exact_static_distance",
-    "generate_scenarios", "get_pipeline", "init_carry", "load_scenario", "obstacle_positions",
+    "finish_episode", "generate_scenarios", "get_pipeline", "init_carry", "line_of_sight", "load_scenario", "obstacle_positions",
     "obstacle_velocities", "obstacles_present", "pipelines", "register_pipeline", "robot_config",
     "route_nodes", "row_blocked_neighbours", "run_chunked", "run_episode", "run_episode_jit",
     "save_scenario", "scenario_from_dict", "scenario_to_dict", "sense", "sim_step", "simulate",
     "simulate_batch", "simulate_batch_jit", "simulate_sweep", "simulate_sweep_jit", "steps_for",
-    "tracks_from_specs", "write_scenarios",
+    "swept_obstacle_gaps", "tracks_from_specs", "write_scenarios", "yield_holds",
 ]

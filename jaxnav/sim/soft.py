@@ -50,7 +50,9 @@ time average over the step limit K of the current clearance ``c_k`` falling belo
 ``clearance_margin_m``).
 
 **What stays discrete**: the key-node index (switching is a step change of the heading target),
-the admissible set, the distance-field lookups of the DWA's clearance bound and the local-density
+the admissible set, a reactive route agent's hold decision (the simulator's yield rule, taken on
+the soft robot's pose: the agents move as they would for that robot, with no gradient through
+the decision), the distance-field lookups of the DWA's clearance bound and the local-density
 square. The soft episode is therefore smooth only between such events; gradients are finite
 everywhere (checked against central differences in a smooth regime in
 ``tests/test_gradient_soft.py``). ``key_node_switch`` and ``goal_tolerance`` receive gradients
