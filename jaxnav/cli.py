@@ -182,14 +182,18 @@ def cmd_generate(args) -> int:
     from jaxnav.maps import generate, save_map
     if args.count < 1:
         raise UsageError(f"must be >= 1, got {args.count}", field="--count")
-    only = {"--size": ("uniform",), "--density": ("uniform",), "--size-m": ("warehouse",),
-            "--resolution": ("warehouse", "uniform"), "--scenarios": ("warehouse", "uniform")}
+    only = {"--size": ("uniform",), "--density": ("uniform",),
+            "--size-m": ("warehouse", "traffic"), "--resolution": ("warehouse", "uniform",
+                                                                   "traffic"),
+            "--scenarios": ("warehouse", "uniform", "traffic")}
     given = {"--size": args.size, "--density": args.density, "--size-m": args.size_m,
              "--resolution": args.resolution, "--scenarios": args.scenarios or None}
     for option, kinds in only.items():
         if given[option] is not None and args.kind not in kinds:
             raise UsageError(f"only for --kind {' or '.join(kinds)}, not {args.kind}",
                              field=option)
+    if args.kind == "traffic":  # traffic is a scenario family: it writes scenario files
+        args.scenarios = True
     if args.scenarios and args.format is not None:
         raise UsageError("scenario files are JSON (jaxnav-scenario/1); --format is for maps",
                          field="--format")
@@ -210,7 +214,7 @@ def cmd_generate(args) -> int:
         params = {"width": 50, "height": 50, "density": 0.25, **params}
     out = Path(args.out)
     # Generated in memory first: a refused option leaves no folder behind.
-    if args.scenarios and args.kind in ("warehouse", "uniform"):
+    if args.scenarios and args.kind in ("warehouse", "uniform", "traffic"):
         from jaxnav.sim.generator import (
             generate_scenarios,
             scenario_file_names,
@@ -518,8 +522,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("generate", help="generate seeded random maps (and scenarios)",
                        description="Generate reproducible maps: uniform random obstacles (the "
-                       "paper's setting), textile-warehouse layouts, or the BARN worlds.")
-    s.add_argument("--kind", choices=["warehouse", "uniform", "barn"], required=True)
+                       "paper's setting), textile-warehouse layouts, or the BARN worlds; or "
+                       "scenarios: with --scenarios, moving obstacles on warehouse or uniform "
+                       "maps; --kind traffic, people and vehicles walking a warehouse's aisles "
+                       "(jaxnav.sim.traffic).")
+    s.add_argument("--kind", choices=["warehouse", "uniform", "traffic", "barn"], required=True,
+                   help="map kind; traffic: scenario files of warehouse traffic")
     s.add_argument("--count", type=int, required=True)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", type=Path, required=True, help="output folder")
@@ -531,7 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"),
                    help="uniform: map size in cells (default 50 50)")
     s.add_argument("--size-m", type=float, nargs=2, default=None, metavar=("W", "H"),
-                   help="warehouse: map size in metres (default 24 24)")
+                   help="warehouse, traffic: map size in metres (default 24 24)")
     s.add_argument("--density", type=float, default=None,
                    help="uniform: obstacle density (default 0.25)")
     s.add_argument("--scenarios", action="store_true",
@@ -540,7 +548,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a generator option (repeatable; VALUE in TOML), as a sweep's "
                    "[scenarios.options]: e.g. --option appear_clearance=5.0 --option "
                    "'speed=[0.2, 0.6]' --option aisle_width_m=3.0 (jaxnav.sim.generator."
-                   "generate_scenarios, jaxnav.maps.warehouse / uniform)")
+                   "generate_scenarios, jaxnav.sim.traffic.traffic_scenarios, e.g. "
+                   "'n_agents=[2, 8]', jaxnav.maps.warehouse / uniform)")
     s.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("simulate", help="simulate scenario files (global plan + DWA), batched",

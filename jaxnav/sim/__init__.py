@@ -48,7 +48,6 @@ from jaxnav.sim.obstacles import (
                             tracks_from_specs,
                             yield_holds,
 )
-from jaxnav.sim.sensing import line_of_sight
 from jaxnav.sim.scenario import (
                             FORMAT,
                             OBSTACLE_KINDS,
@@ -59,6 +58,7 @@ from jaxnav.sim.scenario import (
                             scenario_from_dict,
                             scenario_to_dict,
 )
+from jaxnav.sim.sensing import line_of_sight
 
 __all__ = [
     "AgentState", "FORMAT", "OBSTACLE_KINDS", "REASONS", "TRAJECTORY_COLUMNS", "EpisodeBatch", "EpisodeOutput",

@@ -43,11 +43,14 @@ that design on seeded random maps:
 - ``time_limit = time_base_s + time_factor * L / mean(nominal_speed)`` for route length L.
 
 Obstacles move whatever the robot does and may cross walls. Scenario ``i`` of ``seed`` depends
-only on ``(seed, i)`` (and the options), not on ``count``.
+only on ``(seed, i)`` (and the options), not on ``count``. The ``"traffic"`` family (``route``
+agents walking a warehouse's aisles) is :mod:`jaxnav.sim.traffic`; :func:`generate_scenarios`
+dispatches on ``kind``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from pathlib import Path
@@ -278,16 +281,90 @@ def _appearing_obstacles(rng, grid, route, n, radius, nominal_u, robot_radius, a
     return out
 
 
-def generate_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
-                       speed=(0.2, 0.8), radius=(0.25, 0.4), nominal_speed=(0.4, 0.8),
-                       appearing=(0, 0), appearing_radius=(0.3, 0.5),
-                       min_distance_m: float | None = None,
-                       robot_radius: float = DEFAULT_ROBOT_RADIUS, clearance_margin: float = 0.3,
-                       a_max: float = 0.2, time_base_s: float = 15.0, time_factor: float = 2.0,
-                       goal_tolerance: float | None = None, max_tries: int = 20,
-                       appear_clearance: float = 1.5, pass_margin: float = 0.2,
-                       wall_margin: float = 0.1, with_labels: bool = False,
-                       **map_params) -> list[Scenario]:
+@functools.lru_cache(maxsize=8)
+def _plan_margins(robot_radius: float) -> tuple:
+    """The improved pipeline's configuration-space margins (default parameters) for a robot."""
+    from jaxnav.dwa.types import DWAConfig, DWAParams
+    from jaxnav.sim.api import plan_margins
+    return plan_margins(DWAParams.default(), DWAConfig.improved(robot_radius=robot_radius))
+
+
+def planned_route(grid: Grid, start_xy, goal_xy, robot_radius: float = DEFAULT_ROBOT_RADIUS):
+    """The ``"improved"`` pipeline's global route ``(M, 2)`` (m: start, key nodes, goal) with
+    the default parameters (:func:`jaxnav.sim.api.plan_routes`), or None when none is found."""
+    from jaxnav.astar import AStarConfig
+    from jaxnav.sim.api import plan_routes
+    (result,), _ = plan_routes([grid], [start_xy], [goal_xy], AStarConfig.improved(),
+                               [robot_radius], [_plan_margins(float(robot_radius))])
+    if result is None or not result.found:
+        return None
+    return _route(start_xy, result.key_nodes, goal_xy)
+
+
+def start_goal_route(grid: Grid, rng: np.random.Generator, *,
+                     robot_radius: float = DEFAULT_ROBOT_RADIUS, clearance_margin: float = 0.3,
+                     min_distance_m: float | None = None, max_tries: int = 20,
+                     what: str = "the map"):
+    """A far-apart start and goal on ``grid`` and the robot's route between them.
+
+    Start and goal are free cells whose centres keep ``robot_radius + clearance_margin`` from
+    every blocked square, connected for that disc, at least ``min_distance_m`` apart (default
+    0.6 x the map's shorter side, lowered by 0.8 x when the free component is too small); the
+    route is the ``"improved"`` pipeline's global plan (:func:`jaxnav.sim.api.plan_routes`).
+
+    Returns:
+        ``(start_xy (2,), goal_xy (2,), route (M, 2), theta)``: metres, the route from start
+        through the key nodes to the goal, and the heading (rad) of its first segment.
+
+    Raises:
+        PlanningError: no start/goal pair with a route in ``max_tries`` draws (``what`` names
+            the map in the message).
+    """
+    from jaxnav.maps import random_start_goal
+    # The robot disc's free space: cell centres at least radius + margin from any square.
+    roomy = Grid(grid.distance_field < robot_radius + clearance_margin, grid.resolution)
+    dist = min_distance_m if min_distance_m is not None else 0.6 * min(grid.size_m)
+    for _ in range(max_tries):
+        try:
+            s_cell, g_cell = random_start_goal(roomy, rng, dist)
+        except PlanningError:
+            dist *= 0.8  # the free component is smaller than asked; settle for less
+            continue
+        start_xy = grid.cell_to_world(s_cell)
+        goal_xy = grid.cell_to_world(g_cell)
+        route = planned_route(grid, start_xy, goal_xy, robot_radius)
+        if route is not None:
+            break
+    else:
+        raise PlanningError(f"no connected start/goal found on {what} in {max_tries} tries",
+                            field="seed")
+    first = route[1] - route[0] if len(route) > 1 else np.array([1.0, 0.0])
+    return start_xy, goal_xy, route, float(math.atan2(first[1], first[0]))
+
+
+def generate_scenarios(kind: str, count: int, seed: int, **options):
+    """``count`` reproducible scenarios of one family: ``kind`` ``"warehouse"`` or
+    ``"uniform"`` (moving linear/sinusoidal obstacles on that map kind,
+    :func:`moving_obstacle_scenarios`, whose keyword options it takes) or ``"traffic"``
+    (``route`` agents on warehouse maps, :func:`jaxnav.sim.traffic.traffic_scenarios`).
+    Scenario ``i`` depends only on ``(seed, i)`` and the options."""
+    if kind == "traffic":
+        from jaxnav.sim.traffic import traffic_scenarios
+        return traffic_scenarios(count, seed, **options)
+    return moving_obstacle_scenarios(kind, count, seed, **options)
+
+
+def moving_obstacle_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
+                              speed=(0.2, 0.8), radius=(0.25, 0.4), nominal_speed=(0.4, 0.8),
+                              appearing=(0, 0), appearing_radius=(0.3, 0.5),
+                              min_distance_m: float | None = None,
+                              robot_radius: float = DEFAULT_ROBOT_RADIUS,
+                              clearance_margin: float = 0.3, a_max: float = 0.2,
+                              time_base_s: float = 15.0, time_factor: float = 2.0,
+                              goal_tolerance: float | None = None, max_tries: int = 20,
+                              appear_clearance: float = 1.5, pass_margin: float = 0.2,
+                              wall_margin: float = 0.1, with_labels: bool = False,
+                              **map_params) -> list[Scenario]:
     """``count`` reproducible scenarios on ``kind`` maps (``"warehouse"`` or ``"uniform"``).
 
     Args:
@@ -317,11 +394,10 @@ def generate_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
     """
     from jaxnav.astar import AStarConfig
     from jaxnav.dwa.types import DWAConfig, DWAParams
-    from jaxnav.maps import random_start_goal
     from jaxnav.sim.api import plan_margins, plan_routes, with_discs
     if kind not in KINDS:
         raise ConfigError(f"unknown kind {kind!r}; scenarios are generated for "
-                          f"{', '.join(KINDS)}", field="kind")
+                          f"{', '.join(KINDS + ('traffic',))}", field="kind")
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise ConfigError(f"must be a non-negative integer, got {count!r}", field="count")
     lo, hi = _count_pair(n_obstacles, "n_obstacles")
@@ -341,29 +417,10 @@ def generate_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
         map_seed = np.random.SeedSequence(seed, spawn_key=(i, 0))
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i, 1)))
         grid = _make_map(kind, map_seed, dict(map_params))
-        res = grid.resolution
-        # The robot disc's free space: cell centres at least radius + margin from any square.
-        roomy = Grid(grid.distance_field < robot_radius + clearance_margin, res)
-        dist = (min_distance_m if min_distance_m is not None
-                else 0.6 * min(grid.size_m))
-        for _ in range(max_tries):
-            try:
-                s_cell, g_cell = random_start_goal(roomy, rng, dist)
-            except PlanningError:
-                dist *= 0.8  # the free component is smaller than asked; settle for less
-                continue
-            start_xy = grid.cell_to_world(s_cell)
-            goal_xy = grid.cell_to_world(g_cell)
-            (result,), _ = plan_routes([grid], [start_xy], [goal_xy], astar, [robot_radius],
-                                       [margins])
-            if result is not None and result.found:
-                break
-        else:
-            raise PlanningError(f"no connected start/goal found on {kind} map {i} of seed "
-                                f"{seed} in {max_tries} tries", field="seed")
-        route = _route(start_xy, result.key_nodes, goal_xy)
-        first = route[1] - route[0] if len(route) > 1 else np.array([1.0, 0.0])
-        theta = float(math.atan2(first[1], first[0]))
+        start_xy, goal_xy, route, theta = start_goal_route(
+            grid, rng, robot_radius=robot_radius, clearance_margin=clearance_margin,
+            min_distance_m=min_distance_m, max_tries=max_tries,
+            what=f"{kind} map {i} of seed {seed}")
         n = int(rng.integers(lo, hi + 1))
         u = rng.uniform(*nominal)
         moving, length = _moving_obstacles(rng, grid, route, n, speed, radius, u, robot_radius,
@@ -387,6 +444,11 @@ def generate_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(1, 4),
                             obstacles=tuple(obstacles), time_limit=limit,
                             goal_tolerance=goal_tolerance, name=f"{kind}-s{seed}-{i:05d}"))
     return (out, labels) if with_labels else out
+
+
+# What introspection (the sweep's option check) reads as the keywords: the moving-obstacle
+# families'; the traffic family's are those of jaxnav.sim.traffic.traffic_scenarios.
+generate_scenarios.__wrapped__ = moving_obstacle_scenarios
 
 
 def scenario_file_names(scenarios) -> list[str]:

@@ -599,7 +599,8 @@ _TRAFFIC_OPTIONS: dict[str, tuple] = {
     "omega_max": ("number", 0.0, True), "clearance_margin": ("number", 0.0, False),
     "min_distance_m": ("number", 0.0, False), "time_base_s": ("number", 0.0, False),
     "time_factor": ("number", 0.0, False), "goal_tolerance": ("number", 0.0, True),
-    "solve_margin": ("number", 0.0, False), "redraws": ("int", 1), "max_tries": ("int", 1),
+    "solve_margin": ("number", 0.0, False), "agent_gap": ("number", 0.0, False),
+    "redraws": ("int", 1), "max_tries": ("int", 1),
     "with_labels": ("bool",),
 }
 _MAP_OPTIONS: dict[str, dict[str, tuple]] = {

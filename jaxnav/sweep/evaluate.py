@@ -114,14 +114,9 @@ def load_scenarios(cfg) -> tuple[list, np.ndarray]:
         return scenarios, np.full(len(scenarios), -1, np.int64)
     if sc.generator == "barn":
         return barn_scenarios(sc.count, sc.data_dir), np.full(sc.count, -1, np.int64)
-    import inspect
-
-    from jaxnav import maps
     from jaxnav.sim.generator import generate_scenarios
-    own = set(inspect.signature(generate_scenarios).parameters)
-    map_fn = maps.warehouse if sc.generator == "warehouse" else maps.uniform
-    allowed = (own | set(inspect.signature(map_fn).parameters)) - {"kind", "count", "seed",
-                                                                    "map_params"}
+    from jaxnav.sweep.config import generator_options
+    allowed = set(generator_options(sc.generator))
     for k in dict(sc.options):
         if k not in allowed:
             raise ConfigError(f"unknown option of the {sc.generator} generator (known: "
