@@ -192,6 +192,13 @@ class DWAConfig:
     heading_to_key_node: bool = True  # heading term aims at the next key node, not the goal
     density_scaled_alpha: bool = True  # alpha scaled by the local obstacle density
     predict_obstacles: bool = True  # moving obstacles extrapolated over the horizon
+    # Approach blind corners no faster than the robot can stop before the point where a hidden
+    # side aisle meets its route (jaxnav.sim.episode.blind_corner_speed).
+    blind_corner_caution: bool = True
+    # Stop short of where a moving obstacle's path crosses the route ahead, outside its way,
+    # until it has passed (jaxnav.sim.episode.give_way_speed): agents that give way do not then
+    # freeze in front of a robot standing in their path.
+    give_way: bool = True
 
     def __post_init__(self):
         if self.normalisation not in NORMALISATIONS:
@@ -237,7 +244,8 @@ class DWAConfig:
         """The paper's baseline DWA: heading to the final goal, fixed alpha, obstacles seen where
         they are now."""
         base = dict(heading_to_key_node=False, density_scaled_alpha=False,
-                    predict_obstacles=False)
+                    predict_obstacles=False, blind_corner_caution=False,
+                    give_way=False)
         base.update(overrides)
         return cls(**base)
 

@@ -87,6 +87,7 @@ from jaxnav.sim.obstacles import (
     yield_holds,
 )
 from jaxnav.sim.scenario import Scenario
+from jaxnav.sim.sensing import sees
 
 #: Reason codes, in order. ``no_path`` never comes out of the simulator (the planner decides it).
 REASONS = ("running", "goal", "collision", "timeout", "no_path")
@@ -554,6 +555,50 @@ def approach_speed(pose, nodes, n, index, params: DWAParams, config: DWAConfig,
     return jnp.minimum(v, config.v_max).astype(jnp.float32)
 
 
+#: Route points (m ahead) that :func:`give_way_speed` tests against obstacles' paths.
+GIVE_WAY_AHEAD_M = tuple(0.25 * k for k in range(1, 25))
+#: m beyond both radii that an obstacle's way spans to either side of its path.
+GIVE_WAY_CORRIDOR_M = 0.1
+#: s an obstacle's path is followed ahead; m/s the robot is assumed to cross at, at least.
+GIVE_WAY_HORIZON_S = 8.0
+GIVE_WAY_CROSS_SPEED = 0.5
+
+
+def give_way_speed(xy, velocity, nodes, n, index, origin, obstacles, params: DWAParams,
+                   config: DWAConfig) -> jax.Array:
+    """The fastest the robot may go (m/s, shape ()) to stop short of the first route point
+    ahead (:data:`GIVE_WAY_AHEAD_M`) that lies in a moving obstacle's way while it passes.
+
+    An obstacle at ``c`` moving at ``u`` sweeps the corridor within ``radius + robot radius +``
+    :data:`GIVE_WAY_CORRIDOR_M` of its path ``c + u t``, ``0 <= t <=``
+    :data:`GIVE_WAY_HORIZON_S`. A route point ``s`` m ahead inside it is a conflict when the
+    obstacle gets there before the robot, at no less than :data:`GIVE_WAY_CROSS_SPEED`, would
+    be through it; the robot then keeps ``caution_speed`` until ``buffer`` m before the point
+    (``buffer`` = the corridor's half-width along the route) and stops there:
+    ``sqrt(2 a_max max(s - buffer, 0))``, floored at 0.
+    """
+    ahead = jnp.asarray(GIVE_WAY_AHEAD_M, jnp.float32)
+    pts = jax.vmap(lambda L: route_target(xy, nodes, n, index, origin, L))(ahead)  # (J, 2)
+    s = jnp.sqrt(jnp.sum((pts - xy[None, :]) ** 2, axis=-1))  # (J,)
+    c, u = obstacles.position, obstacles.velocity  # (K, 2)
+    speed2 = u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1]
+    moving = obstacles.mask & (speed2 > 1e-4)
+    rel_x = pts[None, :, 0] - c[:, None, 0]  # (K, J)
+    rel_y = pts[None, :, 1] - c[:, None, 1]
+    t_at = jnp.clip((rel_x * u[:, None, 0] + rel_y * u[:, None, 1])
+                    / jnp.maximum(speed2, 1e-9)[:, None], 0.0, GIVE_WAY_HORIZON_S)
+    ex = rel_x - t_at * u[:, None, 0]
+    ey = rel_y - t_at * u[:, None, 1]
+    half = (obstacles.radius + config.robot_radius + GIVE_WAY_CORRIDOR_M)[:, None]  # (K, 1)
+    inside = ex * ex + ey * ey < half * half
+    v_cross = jnp.maximum(jnp.abs(velocity[0]), GIVE_WAY_CROSS_SPEED)
+    clear_t = (s[None, :] + 2.0 * half) / v_cross  # the robot through the corridor
+    conflict = moving[:, None] & inside & (t_at < clear_t) & (t_at < GIVE_WAY_HORIZON_S)
+    stop_at = jnp.maximum(s[None, :] - half, 0.0)
+    v = jnp.sqrt(2.0 * config.a_max * stop_at)
+    return jnp.min(jnp.where(conflict, v, config.v_max))
+
+
 def caution_speed(pose, velocity, obstacles, params: DWAParams, config: DWAConfig,
                   lookahead_s: float = 6.0, corridor_m: float = 0.5) -> jax.Array:
     """The caution limit of :func:`approach_speed` (m/s, shape ())."""
@@ -572,6 +617,46 @@ def caution_speed(pose, velocity, obstacles, params: DWAParams, config: DWAConfi
     v = jnp.sqrt(params.caution_speed ** 2
                  + config.a_max * jnp.maximum(gap - params.caution_gap, 0.0))
     return jnp.min(jnp.where(threat, v, jnp.inf), initial=jnp.inf)
+
+
+#: Where :func:`blind_corner_speed` looks: route points this far ahead (m), and beside each,
+#: this far to either side (m).
+BLIND_AHEAD_M = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+BLIND_SIDE_M = (1.0, 2.0)
+#: m of free space at a side point that could hold a person (the smallest agent radius).
+BLIND_FREE_M = 0.25
+#: m before the point where a hidden side meets the route by which the robot must be able to
+#: stop: its radius and the largest agent's.
+BLIND_STOP_BUFFER_M = 1.0
+
+
+def blind_corner_speed(xy, nodes, n, index, origin, world: StaticWorld, blocked_right,
+                       resolution, params: DWAParams, config: DWAConfig) -> jax.Array:
+    """The fastest the robot may go (m/s, shape ()) so that it can stop before every route
+    point ahead (:data:`BLIND_AHEAD_M`) beside which lies free space it cannot see: a point
+    :data:`BLIND_SIDE_M` to the side of the route there, free by the distance field
+    (:data:`BLIND_FREE_M`) and out of the robot centre's line of sight, is a side aisle from
+    which a person or forklift may step out. From the point ``s`` m ahead the robot must stop
+    :data:`BLIND_STOP_BUFFER_M` short, braking at ``a_max``: ``sqrt(caution_speed^2 + 2 a_max
+    max(s - buffer, 0))``; ``v_max`` where nothing is hidden."""
+    from jaxnav.dwa.scoring import static_clearance
+    ahead = jnp.asarray(BLIND_AHEAD_M, jnp.float32)
+    pts = jax.vmap(lambda L: route_target(xy, nodes, n, index, origin, L))(ahead)  # (J, 2)
+    nxt = jax.vmap(lambda L: route_target(xy, nodes, n, index, origin, L))(ahead + 0.1)
+    d = nxt - pts
+    dn = jnp.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    u = jnp.where(dn[:, None] > 1e-6, d / jnp.maximum(dn, 1e-6)[:, None], 0.0)
+    normal = jnp.stack([-u[:, 1], u[:, 0]], axis=-1)  # (J, 2)
+    side = jnp.asarray([s * m for s in BLIND_SIDE_M for m in (1.0, -1.0)], jnp.float32)
+    probes = pts[:, None, :] + side[None, :, None] * normal[:, None, :]  # (J, S, 2)
+    flat = probes.reshape(-1, 2)
+    free = static_clearance(flat[:, 0], flat[:, 1], world) >= BLIND_FREE_M
+    hidden = free & ~sees(xy, flat, blocked_right, resolution)
+    hidden = jnp.any(hidden.reshape(probes.shape[:2]), axis=1) & (dn > 1e-6)  # (J,)
+    s = jnp.sqrt(jnp.sum((pts - xy[None, :]) ** 2, axis=-1))  # straight-line, <= route arc
+    v = jnp.sqrt(params.caution_speed ** 2
+                 + 2.0 * config.a_max * jnp.maximum(s - BLIND_STOP_BUFFER_M, 0.0))
+    return jnp.min(jnp.where(hidden, v, config.v_max))
 
 
 @functools.lru_cache(maxsize=64)
@@ -677,6 +762,13 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     if config.heading_to_key_node and _takes_speed_limit(controller):
         limit = approach_speed(pose, nodes, n, i, params, config, carry.route_origin, sensed,
                                carry.robot.velocity)
+        if config.give_way:
+            limit = jnp.minimum(limit, give_way_speed(xy, carry.robot.velocity, nodes, n, i,
+                                                      carry.route_origin, sensed, params, config))
+        if config.blind_corner_caution:
+            limit = jnp.minimum(limit, blind_corner_speed(
+                xy, nodes, n, i, carry.route_origin, episode.world, episode.blocked_right,
+                episode.resolution, params, config))
         out = controller(params, config, carry.robot, target, episode.goal, episode.world,
                          sensed, speed_limit=limit)
     else:

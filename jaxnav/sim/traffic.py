@@ -1004,7 +1004,7 @@ def _encounters(v) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-def traffic_scenarios(count: int, seed: int, *, n_agents=(1, 6), person_share: float = 0.6,
+def traffic_scenarios(count: int, seed: int, *, n_agents=(1, 8), person_share: float = 0.6,
                       person_radius=(0.25, 0.3), person_speed=(0.3, 1.2),
                       person_reactive: float = 0.8, vehicle_radius=(0.5, 0.7),
                       vehicle_speed=(0.5, 1.5), vehicle_reactive: float = 0.5,
