@@ -454,7 +454,7 @@ def cmd_reproduce(args) -> int:
     if args.navigation:
         from jaxnav.reproduce.navigation import run_navigation
         given = {"count": args.count, "seed": args.nav_seed}  # None: run_navigation's default
-        options = _parse_generator_options(args.option, "warehouse", True, {})
+        options = _parse_generator_options(args.option, "traffic", True, {})
         if "with_labels" in options:
             raise UsageError("the navigation run sets with_labels itself",
                              field="--option with_labels")
@@ -579,14 +579,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="few maps per table (minutes)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--navigation", action="store_true",
-                   help="only the four planners on generated warehouse scenarios, verified")
+                   help="only the four planners on generated traffic scenarios (and the ghost "
+                   "stress family), verified")
     s.add_argument("--count", type=int, default=None,
                    help="--navigation: scenarios (default 200)")
     s.add_argument("--nav-seed", type=int, default=None,
                    help="--navigation: generator seed (default 7)")
     s.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="--navigation: a warehouse generator option, as for jaxnav generate "
-                   "(e.g. --option appear_clearance=5.0)")
+                   help="--navigation: a traffic generator option, as for jaxnav generate "
+                   "--kind traffic (e.g. --option 'n_agents=[4, 8]')")
     s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("sweep", help="tune DWA weights over many scenarios (TOML config)",

@@ -179,14 +179,15 @@ def test_reproduce_navigation_takes_generator_options(tmp_path, capsys, monkeypa
 
     def fake_run(out, **kw):
         seen.update(kw)
-        return {"markdown": nav._markdown([], {}, {}, 3, 7, None, kw["options"])}
+        return {"markdown": nav._markdown([], {}, {}, 3, 7, None, kw["options"],
+                                          family="traffic")}
     monkeypatch.setattr(nav, "run_navigation", fake_run)
     assert main(["reproduce", "--navigation", "--count", "3", "--out", str(tmp_path / "n"),
-                 "--option", "appear_clearance=5.0", "--option", "speed=[0.2, 0.5]"]) == 0
-    assert seen == {"count": 3, "options": {"appear_clearance": 5.0, "speed": [0.2, 0.5]}}
+                 "--option", "person_share=0.5", "--option", "n_agents=[2, 4]"]) == 0
+    assert seen == {"count": 3, "options": {"person_share": 0.5, "n_agents": [2, 4]}}
     out = capsys.readouterr().out
-    assert "--option 'appear_clearance=5.0' --option 'speed=[0.2,0.5]'" in out
-    for args, needle in ((["--option", "appear_clearance=5.0"], "--option: only with"),
+    assert "--option 'n_agents=[2,4]' --option 'person_share=0.5'" in out
+    for args, needle in ((["--option", "person_share=0.5"], "--option: only with"),
                          (["--navigation", "--option", "aisle=3"], "--option aisle: unknown"),
                          (["--navigation", "--option", "with_labels=true"],
                           "--option with_labels")):

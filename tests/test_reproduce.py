@@ -190,20 +190,25 @@ def test_navigation_table_is_verified_and_seeded(runs):
     assert "Navigation on generated warehouses" in (a / "report.md").read_text()
     for planner in ("improved", "rrt-dwa"):  # the results are there to be rechecked
         assert (a / "navigation" / "results" / f"{planner}.jsonl").is_file()
-    # the improved planner's failures, each with a witness search (seeded: the same files)
+        assert (a / "navigation" / "stress" / "results" / f"{planner}.jsonl").is_file()
+    for r in rows:  # at-fault collisions are a part of the collisions
+        assert float(r["collision_at_fault_rate"]) <= float(r["collision_rate"])
+    # the ghost family's improved failures, each with a witness search (seeded: the same files)
     import json
-    solv = json.loads((a / "navigation" / "navigation.json").read_text())["solvability"]
+    header, rows = _read(a / "navigation" / "stress" / "navigation.csv")
+    nav = json.loads((a / "navigation" / "navigation.json").read_text())
+    solv = nav["stress"]["solvability"]
     assert solv["planner"] == "improved"
     assert solv["failures"] == round((1 - float(rows[0]["success_rate"])) * 2)
     assert solv["witnessed"] + len(solv["not_found"]) + len(solv["rejected"]) == solv["failures"]
-    wa, wb = (d / "navigation" / "results" / "witness.jsonl" for d in (a, b))
+    wa, wb = (d / "navigation" / "stress" / "results" / "witness.jsonl" for d in (a, b))
     assert wa.read_text() == wb.read_text()
     assert len(wa.read_text().splitlines()) == solv["witnessed"]
     # and each of its collisions from the first sighting of what hit it
     assert solv["collisions"] == round(float(rows[0]["collision_rate"]) * 2)
     assert solv["escape_at_sighting"] + len(solv["no_escape_at_sighting"]) + len(
         solv["map_or_unsighted"]) == solv["collisions"]
-    sa, sb = (d / "navigation" / "results" / "sightings.jsonl" for d in (a, b))
+    sa, sb = (d / "navigation" / "stress" / "results" / "sightings.jsonl" for d in (a, b))
     assert sa.read_text() == sb.read_text()
     assert len(sa.read_text().splitlines()) == solv["collisions"]
 

@@ -7,17 +7,19 @@ result checked by the independent verifier.
 
     jaxnav reproduce --navigation --count 200 --nav-seed 7 --out out/navigation
 
-The scenarios are ``jaxnav generate --kind warehouse --count N --seed S --scenarios``: 24 x 24 m
-textile-warehouse floors, 1-4 moving obstacles at 0.2-0.8 m/s crossing, meeting head-on or weaving
-across the planned path (:mod:`jaxnav.sim.generator`). They are written to ``OUT/scenarios/`` and
-every planner's results to ``OUT/results/<planner>.jsonl`` (``jaxnav simulate --json`` lines), so
-that any number can be rechecked with ``jaxnav verify``. Written: ``navigation.csv`` (one row
-per planner: success, collision, timeout and no-path rates with Wilson 95 % intervals, successes
-that the verifier confirms, mean travel time of the successes, compute time), ``navigation.md``
-and ``navigation.json`` (also the failures per obstacle motion kind, and whether the scenarios
-forced the first planner's failures: ``OUT/results/witness.jsonl`` holds, for each, a verified
-trajectory of the same robot that knows the obstacles' future when the search finds one;
-:mod:`jaxnav.reproduce.solvability`).
+Two scenario families, each ``jaxnav generate --kind KIND --count N --seed S``:
+
+- **traffic** (the target): warehouse floors whose people, forklifts and AGVs walk the aisles on
+  routes that cross, meet, overtake or pass the robot's, many of them giving way
+  (:mod:`jaxnav.sim.traffic`; each scenario solvable by construction). ``OUT/scenarios/``,
+  ``OUT/results/<planner>.jsonl``, ``navigation.csv`` (success, collision, at-fault collision,
+  timeout and no-path rates with Wilson 95 % intervals, verified successes, travel time,
+  compute time).
+- **ghost** (a stress test, no target): obstacles on linear and sinusoidal tracks that ignore
+  the racks (:mod:`jaxnav.sim.generator`), in ``OUT/stress/``, with the failure analysis of
+  :mod:`jaxnav.reproduce.solvability` (``stress/results/witness.jsonl``, ``sightings.jsonl``).
+
+``navigation.md`` and ``navigation.json`` hold both.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ import numpy as np
 PLANNERS = ("improved", "traditional", "astar-apf", "rrt-dwa")
 #: Outcome columns (``reason`` values).
 REASONS = ("goal", "collision", "timeout", "no_path")
+#: Scenario families: the generator kind of each.
+FAMILIES = {"traffic": "traffic", "ghost": "warehouse"}
 
 
 def _log(enabled):
@@ -47,27 +51,64 @@ def _log(enabled):
 
 
 def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
-                   progress: bool = True, options: dict | None = None) -> dict:
-    """Generate ``count`` warehouse scenarios of ``seed`` (``options``: keyword arguments of
-    :func:`jaxnav.sim.generator.generate_scenarios`, default none), simulate each planner on
-    all of them, verify every result (:func:`jaxnav.verify.verify_results`) and write the table.
+                   progress: bool = True, options: dict | None = None,
+                   stress: bool = True) -> dict:
+    """Generate ``count`` traffic scenarios of ``seed`` (``options``: keyword arguments of the
+    traffic generator, :func:`jaxnav.sim.traffic.traffic_scenarios`), simulate each planner on
+    all of them, verify every result (:func:`jaxnav.verify.verify_results`) and write the table;
+    with ``stress``, the same for ``count`` ghost scenarios in ``OUT/stress``.
 
-    Returns ``{"rows": [...], "markdown": str, "by_motion": {...}, "files": [...]}``.
+    Returns ``{"rows": [...], "stress_rows": [...], "markdown": str, "by_kind": {...},
+    "files": [...]}``.
     """
+    log = _log(progress)
+    out = Path(out_dir)
+    options = dict(options or {})
+    main = _run_family(out, "traffic", count, seed, planners, options, log)
+    ghost = (_run_family(out / "stress", "ghost", count, seed, planners, {}, log)
+             if stress else None)
+    md = _markdown(main["rows"], main["by_kind"], main["present"], count, seed, None, options,
+                   family="traffic")
+    if ghost is not None:
+        md += "\n" + _markdown(ghost["rows"], ghost["by_kind"], ghost["present"], count, seed,
+                               ghost["solvability"], {}, family="ghost")
+    _write_csv(main["rows"], out / "navigation.csv")
+    files = ["navigation.csv", "navigation.md", "navigation.json"]
+    if ghost is not None:
+        _write_csv(ghost["rows"], out / "stress" / "navigation.csv")
+        files.append("stress/navigation.csv")
+    (out / "navigation.md").write_text(md)
+    (out / "navigation.json").write_text(json.dumps(
+        {"count": count, "seed": seed, "options": options, "rows": main["rows"],
+         "failures_by_kind": main["by_kind"], "scenarios_with_kind": main["present"],
+         "stress": None if ghost is None else {
+             "rows": ghost["rows"], "failures_by_kind": ghost["by_kind"],
+             "scenarios_with_kind": ghost["present"], "solvability": ghost["solvability"]}},
+        indent=1, default=float) + "\n")
+    return {"rows": main["rows"], "stress_rows": None if ghost is None else ghost["rows"],
+            "markdown": md, "by_kind": main["by_kind"], "files": files}
+
+
+def _kinds(family: str, label) -> set:
+    """What a scenario's label says its obstacles do: encounter kinds (traffic) or motions."""
+    if family == "traffic":
+        return {f"{typ} {enc}" for typ, enc in label.agents}
+    return set(label)
+
+
+def _run_family(out: Path, family: str, count: int, seed: int, planners, options: dict,
+                log) -> dict:
     from jaxnav.sim import simulate
     from jaxnav.sim.generator import generate_scenarios, write_scenarios
     from jaxnav.sweep.compare import mean_ci, wilson
     from jaxnav.verify import verify_results
 
-    log = _log(progress)
-    out = Path(out_dir)
     (out / "results").mkdir(parents=True, exist_ok=True)
-    options = dict(options or {})
-    scenarios, labels = generate_scenarios("warehouse", count, seed, with_labels=True,
-                                           **options)
+    kind = FAMILIES[family]
+    scenarios, labels = generate_scenarios(kind, count, seed, with_labels=True, **options)
     files = write_scenarios(scenarios, out / "scenarios")
-    log(f"{count} warehouse scenarios of seed {seed} in {out / 'scenarios'}")
-    rows, by_motion = [], {}
+    log(f"{count} {family} scenarios of seed {seed} in {out / 'scenarios'}")
+    rows, by_kind = [], {}
     for planner in planners:
         t0 = time.perf_counter()
         results = simulate([str(f) for f in files], planner=planner, keep_trajectory=True)
@@ -80,6 +121,7 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
         check = verify_results(results, files)
         n = len(results)
         counts = {k: sum(r["reason"] == k for r in results) for k in REASONS}
+        at_fault = sum(bool(r.get("collision_at_fault")) for r in results)
         ok_success = sum(c.success and c.ok for c in check.episodes)
         row = {"planner": planner, "episodes": n}
         for k in REASONS:
@@ -87,6 +129,9 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
             name = "success" if k == "goal" else k
             row[f"{name}_rate"] = counts[k] / n if n else math.nan
             row[f"{name}_ci_low"], row[f"{name}_ci_high"] = lo, hi
+        lo, hi = wilson(at_fault, n)
+        row["collision_at_fault_rate"] = at_fault / n if n else math.nan
+        row["collision_at_fault_ci_low"], row["collision_at_fault_ci_high"] = lo, hi
         row["successes_verified"] = ok_success
         row["verify_problems"] = len(check.problems)
         tt = [r["travel_time"] for r in results if r["success"]]
@@ -97,29 +142,24 @@ def run_navigation(out_dir, count: int = 200, seed: int = 7, planners=PLANNERS,
         fails = {}
         for r, lab in zip(results, labels):
             if not r["success"]:
-                for m in set(lab):
+                for m in _kinds(family, lab):
                     fails[m] = fails.get(m, 0) + 1
-        by_motion[planner] = fails
-        log(f"{planner}: {counts['goal']}/{n} reached the goal, {counts['collision']} "
-            f"collisions, {counts['timeout']} timeouts ({wall:.1f} s); verifier: "
-            f"{ok_success}/{counts['goal']} successes confirmed, {len(check.problems)} problems")
+        by_kind[planner] = fails
+        log(f"{family} {planner}: {counts['goal']}/{n} reached the goal, {counts['collision']} "
+            f"collisions ({at_fault} at fault), {counts['timeout']} timeouts ({wall:.1f} s); "
+            f"verifier: {ok_success}/{counts['goal']} successes confirmed, "
+            f"{len(check.problems)} problems")
         for p in check.problems[:5]:
             log(f"  verify: {p}")
-    solv = _witnesses(out, files, planners[0], first_results, log)
+    # Traffic scenarios are solvable by construction (the generator's witness); the ghost
+    # family's failures get the witness and sighting analysis.
+    solv = (_witnesses(out, files, planners[0], first_results, log)
+            if family == "ghost" else None)
     present = {}
     for lab in labels:
-        for m in set(lab):
+        for m in _kinds(family, lab):
             present[m] = present.get(m, 0) + 1
-    md = _markdown(rows, by_motion, present, count, seed, solv, options)
-    _write_csv(rows, out / "navigation.csv")
-    (out / "navigation.md").write_text(md)
-    (out / "navigation.json").write_text(json.dumps(
-        {"count": count, "seed": seed, "options": options, "rows": rows,
-         "failures_by_motion": by_motion,
-         "scenarios_with_motion": present, "solvability": solv}, indent=1,
-        default=float) + "\n")
-    return {"rows": rows, "markdown": md, "by_motion": by_motion,
-            "files": ["navigation.csv", "navigation.md", "navigation.json"]}
+    return {"rows": rows, "by_kind": by_kind, "present": present, "solvability": solv}
 
 
 def _witnesses(out: Path, files, planner: str, results, log) -> dict | None:
@@ -181,34 +221,51 @@ def _pct(rate, lo, hi):
     return "–" if not np.isfinite(rate) else f"{100 * rate:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def _markdown(rows, by_motion, present, count, seed, solv=None, options=None) -> str:
+def _markdown(rows, by_kind, present, count, seed, solv=None, options=None,
+              family: str = "ghost") -> str:
     flags = "".join(f" --option '{k}={json.dumps(v, separators=(',', ':'))}'"
                     for k, v in sorted((options or {}).items()))
-    what = ("1-4 moving obstacles at 0.2-0.8 m/s crossing, head-on or weaving across the planned "
-            "path" if not options else "moving obstacles crossing, head-on or weaving across the "
-            "planned path, with the generator options given")
-    lines = [f"Navigation on {count} generated warehouse scenarios (`jaxnav generate --kind "
-             f"warehouse --count {count} --seed {seed} --scenarios{flags}`; {what}). Rates with "
-             "Wilson 95 % intervals; every success re-checked by `jaxnav verify`.", "",
-             "| planner | success | collision | timeout | no path | successes verified | "
-             "travel time of successes (s) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    if family == "traffic":
+        title = (f"**Traffic** ({count} scenarios, `jaxnav generate --kind traffic --count "
+                 f"{count} --seed {seed}{flags}`): people, forklifts and AGVs walking the aisles "
+                 "on routes that cross, meet, overtake or pass the robot's, most of them giving "
+                 "way; sensed in line of sight; every scenario solvable by construction.")
+        kinds_what = "the agents in them (type and encounter)"
+    else:
+        what = ("1-4 moving obstacles at 0.2-0.8 m/s crossing, head-on or weaving across the "
+                "planned path, ignoring the racks" if not options else "moving obstacles "
+                "crossing, head-on or weaving across the planned path, with the generator "
+                "options given")
+        title = (f"**Ghost stress test** ({count} scenarios, `jaxnav generate --kind warehouse "
+                 f"--count {count} --seed {seed} --scenarios{flags}`; {what}).")
+        kinds_what = "the motions present in them"
+    lines = [title + " Rates with Wilson 95 % intervals; every success re-checked by "
+             "`jaxnav verify`.", "",
+             "| planner | success | collision | at fault | timeout | no path | successes "
+             "verified | travel time of successes (s) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         tt = r["travel_time_mean_s"]
+        af = (_pct(r["collision_at_fault_rate"], r["collision_at_fault_ci_low"],
+                   r["collision_at_fault_ci_high"]) if "collision_at_fault_rate" in r else "–")
         lines.append(
             f"| {r['planner']} | {_pct(r['success_rate'], r['success_ci_low'], r['success_ci_high'])} "
             f"| {_pct(r['collision_rate'], r['collision_ci_low'], r['collision_ci_high'])} "
+            f"| {af} "
             f"| {_pct(r['timeout_rate'], r['timeout_ci_low'], r['timeout_ci_high'])} "
             f"| {_pct(r['no_path_rate'], r['no_path_ci_low'], r['no_path_ci_high'])} "
             f"| {r['successes_verified']} of {round(r['success_rate'] * r['episodes'])} "
             f"| {'–' if not np.isfinite(tt) else f'{tt:.1f}'} |")
     kinds = sorted(present)
-    lines += ["", "Failed episodes by the motions present in them (a scenario with several "
-              "obstacles counts under each of its kinds):", "",
-              "| planner | " + " | ".join(f"{k} ({present[k]})" for k in kinds) + " |",
-              "| --- " * (len(kinds) + 1) + "|"]
-    for r in rows:
-        f = by_motion[r["planner"]]
-        lines.append(f"| {r['planner']} | " + " | ".join(str(f.get(k, 0)) for k in kinds) + " |")
+    if kinds:
+        lines += ["", f"Failed episodes by {kinds_what} (a scenario counts under each of its "
+                  "kinds):", "",
+                  "| planner | " + " | ".join(f"{k} ({present[k]})" for k in kinds) + " |",
+                  "| --- " * (len(kinds) + 1) + "|"]
+        for r in rows:
+            f = by_kind[r["planner"]]
+            lines.append(f"| {r['planner']} | " + " | ".join(str(f.get(k, 0)) for k in kinds)
+                         + " |")
     if solv and solv["failures"]:
         lines += ["", f"Were the failures forced? For each of the {solv['failures']} scenarios "
                   f"{solv['planner']} failed, a beam search for the same unicycle robot (its "
