@@ -251,9 +251,18 @@ def cmd_bench(args) -> int:
     elif args.what == "dwa":
         from jaxnav.bench.dwa import format_dwa_table, run_dwa_bench
         result, table = run_dwa_bench(quick=args.quick), format_dwa_table
+    elif args.what == "step":
+        from jaxnav.bench.step import format_step_table, run_step_bench
+        result, table = run_step_bench(quick=args.quick), format_step_table
     else:
-        from jaxnav.bench.sweep import format_sweep_table, run_sweep_bench
-        result, table = run_sweep_bench(quick=args.quick), format_sweep_table
+        from jaxnav.bench.sweep import FAMILIES, format_sweep_table, run_sweep_bench
+        for family in FAMILIES:  # one JSON object (or table) per scenario family
+            result = run_sweep_bench(quick=args.quick, family=family)
+            if args.json:
+                _print_json(result)
+            else:
+                print(format_sweep_table(result))
+        return 0
     if args.json:
         _print_json(result)
     else:
@@ -633,7 +642,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("bench", help="measure speed (the one place that measures)")
-    s.add_argument("what", choices=["astar", "dwa", "sweep"])
+    s.add_argument("what", choices=["astar", "dwa", "step", "sweep"])
     s.add_argument("--quick", action="store_true", help="fewer repetitions")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_bench)

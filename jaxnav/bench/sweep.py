@@ -1,8 +1,9 @@
 """``jaxnav bench sweep``: end-to-end sweep throughput and peak memory (DESIGN §7).
 
-Runs :func:`jaxnav.sweep.run_sweep` on standard 24 x 24 m warehouse scenarios (the generator's
-defaults: 0.25 m cells, 1-4 moving obstacles) with the paper's default parameters, into a
-temporary folder, and reports:
+Runs :func:`jaxnav.sweep.run_sweep` on standard 24 x 24 m warehouse scenarios with the paper's
+default parameters, into a temporary folder: the ``warehouse`` family (the generator's defaults:
+0.25 m cells, 1-4 moving obstacles; the workload compared across versions) and the ``traffic``
+family (1-8 route agents, line-of-sight sensing). For each it reports:
 
 - ``episodes_per_s``: episodes / (wall time - scenario generation), i.e. global A* planning
   (``plan_many``), batching, JIT compilation, simulation and writing the store included;
@@ -62,11 +63,16 @@ def _peak_rss_mb() -> float:
     return max(self_kb, child_kb) * scale
 
 
-def bench_config(count: int, seed: int = 7, chunk_episodes: int | None = None):
+#: The scenario families benchmarked, in order (generator kinds).
+FAMILIES = ("warehouse", "traffic")
+
+
+def bench_config(count: int, seed: int = 7, chunk_episodes: int | None = None,
+                 family: str = "warehouse"):
     from jaxnav.sweep.config import parse_sweep_config
     cfg = {
         "name": "bench",
-        "scenarios": {"generator": "warehouse", "count": count, "seed": seed},
+        "scenarios": {"generator": family, "count": count, "seed": seed},
         "planner": {"name": "improved"},
         "search": {"method": "grid", "space": {"alpha": [0.05]}},
         "objective": {"success": 1.0, "travel_time": -0.01, "collision": -1.0},
@@ -78,7 +84,8 @@ def bench_config(count: int, seed: int = 7, chunk_episodes: int | None = None):
 
 def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
                     chunk_episodes: int | None = None, out_dir=None,
-                    devices: int | None = None, lanes: int | None = None) -> dict:
+                    devices: int | None = None, lanes: int | None = None,
+                    family: str = "warehouse") -> dict:
     """Measure one sweep; returns ``{"episodes", "episodes_per_s", "peak_rss_mb", ...}``.
 
     ``devices``: host CPU devices to split the lanes over
@@ -99,7 +106,7 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
     cache_dir = jax.config.jax_compilation_cache_dir
     cache = {"dir": cache_dir, "entries_at_start": cache_entries(cache_dir)}
     n = episodes or (QUICK_EPISODES if quick else BENCH_EPISODES)
-    cfg = bench_config(n, chunk_episodes=chunk_episodes)
+    cfg = bench_config(n, chunk_episodes=chunk_episodes, family=family)
     ev = _Timed(SimEvaluator(lanes=lanes or DEFAULT_LANES))
     with tempfile.TemporaryDirectory(prefix="jaxnav-bench-sweep-") as tmp:
         out = out_dir or os.path.join(tmp, "out")
@@ -111,6 +118,7 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
             chunk = json.load(f)["chunk_plan"]["chunk_episodes"]
     run_s = wall - ev.prepare_s
     return {
+        "family": family,
         "episodes": int(res.episodes),
         "episodes_per_s": res.episodes / run_s if run_s > 0 else float("nan"),
         "episodes_per_s_total": res.episodes / wall,
@@ -120,6 +128,7 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
         "chunk_episodes": int(chunk),
         "success_rate": float(df["success"].mean()),
         "collision_rate": float(df["collision"].mean()),
+        "collision_at_fault_rate": float(df["collision_at_fault"].mean()),
         "no_path_rate": float(df["no_path"].mean()),
         "mean_steps": float(df["steps"].mean()),
         "devices": [str(d) for d in jax.devices()],
@@ -151,16 +160,18 @@ def format_sweep_table(result: dict) -> str:
         ("episodes/s (incl. generation)", f"{result['episodes_per_s_total']:.1f}"),
         ("peak RSS", f"{result['peak_rss_mb']:.0f} MB"),
         ("wall", f"{result['wall_s']:.1f} s (generation {result['generate_s']:.1f} s)"),
-        ("success / collision / no path",
+        ("success / collision / at fault / no path",
          (f"{result['success_rate']:.3f} / {result['collision_rate']:.3f} / "
-         f"{result['no_path_rate']:.3f}")),
+          f"{result.get('collision_at_fault_rate', float('nan')):.3f} / "
+          f"{result['no_path_rate']:.3f}")),
         ("mean control steps", f"{result['mean_steps']:.0f}"),
         ("devices", ", ".join(result["devices"])),
         ("compilation cache", _cache_line(result.get("compilation_cache") or {})),
         ("machine", result["machine"]),
     ]
     w = max(len(k) for k, _ in rows)
-    lines = ["sweep benchmark (warehouse 24 x 24 m, paper default parameters)"]
+    lines = [f"sweep benchmark ({result.get('family', 'warehouse')} family, 24 x 24 m, paper "
+             "default parameters)"]
     lines += [f"  {k:<{w}}  {v}" for k, v in rows]
     return "\n".join(lines)
 
@@ -173,8 +184,9 @@ if __name__ == "__main__":
     ap.add_argument("--chunk", type=int, default=None)
     ap.add_argument("--devices", type=int, default=None, help="host CPU devices (default 1)")
     ap.add_argument("--lanes", type=int, default=None, help="lanes per device")
+    ap.add_argument("--family", choices=FAMILIES, default="warehouse")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     r = run_sweep_bench(a.quick, episodes=a.episodes, chunk_episodes=a.chunk,
-                        devices=a.devices, lanes=a.lanes)
+                        devices=a.devices, lanes=a.lanes, family=a.family)
     print(json.dumps(r) if a.json else format_sweep_table(r))

@@ -199,6 +199,10 @@ class DWAConfig:
     # until it has passed (jaxnav.sim.episode.give_way_speed): agents that give way do not then
     # freeze in front of a robot standing in their path.
     give_way: bool = True
+    # A robot that has stalled in front of an agent that stopped for it steps out of that
+    # agent's way, to the side of the way it last saw the agent walk
+    # (jaxnav.sim.episode.step_aside_target): the agent can then go on, and so can the robot.
+    step_aside: bool = True
 
     def __post_init__(self):
         if self.normalisation not in NORMALISATIONS:
@@ -245,7 +249,7 @@ class DWAConfig:
         they are now."""
         base = dict(heading_to_key_node=False, density_scaled_alpha=False,
                     predict_obstacles=False, blind_corner_caution=False,
-                    give_way=False)
+                    give_way=False, step_aside=False)
         base.update(overrides)
         return cls(**base)
 

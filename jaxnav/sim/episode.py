@@ -200,6 +200,8 @@ class SimCarry(NamedTuple):
     recovery_modes: jax.Array  # shape=(4,), int32: steps per RECOVERY_MODES code ([0] unused)
     agents: AgentState  # route agents' held steps (K,) and whether they walked last step (K,)
     at_fault: jax.Array  # shape=(), bool: the contact that ended the episode is the robot's
+    tracked_velocity: jax.Array  # shape=(K, 2), m/s: the robot's tracker, the last velocity it
+    # sensed each obstacle move with (zero: never seen moving)
 
 
 class EpisodeOutput(NamedTuple):
@@ -555,6 +557,51 @@ def approach_speed(pose, nodes, n, index, params: DWAParams, config: DWAConfig,
     return jnp.minimum(v, config.v_max).astype(jnp.float32)
 
 
+#: s without progress before :func:`step_aside_target` takes over the heading target; m/s the
+#: robot may go while it steps aside; m beyond both radii it stands off the agent's way.
+STEP_ASIDE_AFTER_S = 4.0
+STEP_ASIDE_SPEED = 0.4
+STEP_ASIDE_GAP_M = 1.2
+#: m beyond both radii within which a stopped agent may be waiting for the robot.
+STEP_ASIDE_REACH_M = 2.0
+
+
+def step_aside_target(xy, sensed, tracked_velocity, world: StaticWorld, config: DWAConfig):
+    """Where to step out of the way of an agent that has stopped for the robot. Returns
+    ``(found (), point (2,) m)``.
+
+    The agent is the nearest sensed obstacle that stands still and has the robot within
+    :data:`STEP_ASIDE_REACH_M` beyond both radii ahead of it along ``u``, the velocity the robot
+    last saw it move with (``tracked_velocity``) or, never seen moving (it stopped out of sight),
+    straight at the robot: an agent that holds for the robot would walk on through where the
+    robot stands. The point lies beside the agent's way, ``radius + robot radius +``
+    :data:`STEP_ASIDE_GAP_M` from the agent across ``u``, on the robot's side if the robot's disc
+    fits there by the distance field, else on the other side; none fits: not found.
+    """
+    from jaxnav.dwa.scoring import static_clearance
+    c, v, r = sensed.position, sensed.velocity, sensed.radius
+    still = v[:, 0] ** 2 + v[:, 1] ** 2 <= 1e-6
+    d = xy[None, :] - c  # (K, 2): from the agent to the robot
+    dist = jnp.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    seen = (tracked_velocity[:, 0] ** 2 + tracked_velocity[:, 1] ** 2 > 1e-6)[:, None]
+    u = jnp.where(seen, tracked_velocity, d)
+    un = jnp.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2)
+    ahead = d[:, 0] * u[:, 0] + d[:, 1] * u[:, 1] > 0
+    reach = r + config.robot_radius + STEP_ASIDE_REACH_M
+    waiting = sensed.mask & still & (un > 1e-6) & ahead & (dist < reach)
+    j = jnp.argmin(jnp.where(waiting, dist, jnp.inf))
+    uj = u[j] / jnp.maximum(un[j], 1e-6)
+    perp = jnp.stack([-uj[1], uj[0]])
+    side = jnp.where(d[j, 0] * perp[0] + d[j, 1] * perp[1] >= 0, 1.0, -1.0)
+    off = r[j] + config.robot_radius + STEP_ASIDE_GAP_M
+    mine = c[j] + side * off * perp
+    other = c[j] - side * off * perp
+    fits = static_clearance(jnp.stack([mine[0], other[0]]), jnp.stack([mine[1], other[1]]),
+                            world) >= config.robot_radius + config.hard_margin
+    spot = jnp.where(fits[0], mine, other)
+    return jnp.any(waiting) & jnp.any(fits), spot.astype(jnp.float32)
+
+
 #: Route points (m ahead) that :func:`give_way_speed` tests against obstacles' paths.
 GIVE_WAY_AHEAD_M = tuple(0.25 * k for k in range(1, 25))
 #: m beyond both radii that an obstacle's way spans to either side of its path.
@@ -717,7 +764,8 @@ def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> S
                     last_progress_t=f0, max_stall=f0, key_nodes=nodes, n_key_nodes=n,
                     route_origin=xy, replans=jnp.int32(0),
                     recovery_modes=jnp.zeros(4, jnp.int32), agents=agents,
-                    at_fault=static < 0)
+                    at_fault=static < 0,
+                    tracked_velocity=jnp.zeros_like(episode.tracks.p0, jnp.float32))
 
 
 def _row(carry: SimCarry, dt: float):
@@ -749,6 +797,9 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     los = options.sensing == "line_of_sight"
     sensed = sense(episode.tracks, t, xy, config.sensor_range, agents, dt,
                    episode.blocked_right if los else None, episode.resolution if los else None)
+    vel2 = sensed.velocity[:, 0] ** 2 + sensed.velocity[:, 1] ** 2
+    tracked = jnp.where((sensed.mask & (vel2 > 1e-6))[:, None], sensed.velocity,
+                        carry.tracked_velocity)
     # The carrot stays beyond the rollouts' ends (the heading term looks back from there).
     ahead = params.lookahead + jnp.abs(carry.robot.velocity[0]) * (config.horizon * dt)
     lookahead = jnp.where(params.lookahead > 0, ahead, 0.0)
@@ -759,6 +810,11 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         seen = visible_target(xy, nodes, n, i, carry.route_origin, lookahead, episode.world,
                               config.robot_radius, options.retarget_samples)
         target = jnp.where(stalled, seen, target)
+    aside = jnp.bool_(False)
+    if config.step_aside:
+        aside, spot = step_aside_target(xy, sensed, tracked, episode.world, config)
+        aside = aside & (t - carry.last_progress_t >= STEP_ASIDE_AFTER_S)
+        target = jnp.where(aside, spot, target)
     if config.heading_to_key_node and _takes_speed_limit(controller):
         limit = approach_speed(pose, nodes, n, i, params, config, carry.route_origin, sensed,
                                carry.robot.velocity)
@@ -769,6 +825,7 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
             limit = jnp.minimum(limit, blind_corner_speed(
                 xy, nodes, n, i, carry.route_origin, episode.world, episode.blocked_right,
                 episode.resolution, params, config))
+        limit = jnp.where(aside, jnp.maximum(limit, STEP_ASIDE_SPEED), limit)
         out = controller(params, config, carry.robot, target, episode.goal, episode.world,
                          sensed, speed_limit=limit)
     else:
@@ -812,7 +869,7 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         best_remaining=jnp.where(progressed, remaining, carry.best_remaining),
         last_progress_t=last_t, max_stall=jnp.maximum(carry.max_stall, t1 - last_t),
         key_nodes=nodes, n_key_nodes=n, route_origin=carry.route_origin, replans=carry.replans,
-        recovery_modes=modes, agents=agents1, at_fault=at_fault)
+        recovery_modes=modes, agents=agents1, at_fault=at_fault, tracked_velocity=tracked)
     carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
     return carry, (_row(carry, dt), active, obstacle_row(episode, carry.k.astype(jnp.float32) * dt,
                                                          carry.agents, dt))
