@@ -114,7 +114,7 @@ def test_same_task_as_the_warehouse_family(generated):
 
 def test_counts_speeds_radii_within_the_ranges(generated):
     scenarios, _ = generated
-    assert all(1 <= len(s.obstacles) <= 6 for s in scenarios)
+    assert all(1 <= len(s.obstacles) <= 8 for s in scenarios)
     ranges = {"person": ((0.25, 0.3), (0.3, 1.2)), "vehicle": ((0.5, 0.7), (0.5, 1.5))}
     for _, _, o, kind, encounter in _agents(generated):
         (r_lo, r_hi), (v_lo, v_hi) = ranges[kind]

@@ -25,30 +25,30 @@ P = DWAParams.default()
 
 
 def corridor_with_side_aisle(side_aisle: bool):
-    """A 3-cell corridor (y 1..3) along x at 1 m cells, walls above and below; with
+    """A 2 m corridor (y 1..3) along x at 1 m cells, walls above and below; with
     ``side_aisle`` a gap in the lower wall at x = 6 opening onto a free area below."""
     occ = np.zeros((9, 14), bool)
     occ[0, :] = True
-    occ[4, :] = True
+    occ[3, :] = True
     if side_aisle:
-        occ[4, 6] = False
+        occ[3, 6] = False
     return Grid(occ, 1.0)
 
 
 def speeds(grid, xy):
     world = static_world_from_grid(grid)
     _, right = row_blocked_neighbours(grid.occupancy)
-    nodes = jnp.asarray([[12.5, 2.5]], jnp.float32)
+    nodes = jnp.asarray([[12.5, 2.0]], jnp.float32)
     return float(blind_corner_speed(jnp.asarray(xy, jnp.float32), nodes, jnp.int32(1),
                                     jnp.int32(0), jnp.asarray(xy, jnp.float32), world,
                                     jnp.asarray(right), jnp.float32(1.0), P, CFG))
 
 
 def test_blind_corner_slows_before_a_hidden_side_aisle_only():
-    assert speeds(corridor_with_side_aisle(False), (2.5, 2.5)) == pytest.approx(CFG.v_max)
-    # The side aisle at x = 6.5 opens 4 m ahead, hidden behind the wall below the corridor: the
-    # probes 1-2 m below the route at x = 6.5 are free and out of sight.
-    got = speeds(corridor_with_side_aisle(True), (3.5, 2.5))
+    assert speeds(corridor_with_side_aisle(False), (3.5, 2.0)) == pytest.approx(CFG.v_max)
+    # The side aisle at x = 6.5 opens 3 m ahead, hidden behind the wall below the corridor: the
+    # probe 1.5 m below the route there is free and out of sight.
+    got = speeds(corridor_with_side_aisle(True), (3.5, 2.0))
     s = 3.0  # the nearest hidden probe point ahead, within BLIND_AHEAD_M
     expect = math.sqrt(0.2 ** 2 + 2 * CFG.a_max * (s - BLIND_STOP_BUFFER_M))
     assert got == pytest.approx(expect, rel=1e-4)

@@ -669,7 +669,7 @@ def caution_speed(pose, velocity, obstacles, params: DWAParams, config: DWAConfi
 #: Where :func:`blind_corner_speed` looks: route points this far ahead (m), and beside each,
 #: this far to either side (m).
 BLIND_AHEAD_M = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
-BLIND_SIDE_M = (1.0, 2.0)
+BLIND_SIDE_M = (1.5,)
 #: m of free space at a side point that could hold a person (the smallest agent radius).
 BLIND_FREE_M = 0.25
 #: m before the point where a hidden side meets the route by which the robot must be able to
