@@ -123,7 +123,7 @@ options = {"size_m": [14.0, 14.0], "time_base_s": 10.0,
            "time_factor": 1.5}
 sweep = {
     "name": "notebook-grid",
-    "scenarios": {"generator": "warehouse", "count": n_scn, "seed": 3, "options": options},
+    "scenarios": {"generator": "traffic", "count": n_scn, "seed": 3, "options": options},
     "planner": {"name": "improved", "astar_safety_distance": "robot"},
     "search": {"method": "grid", "space": {
         "alpha": [0.03, 0.1] if QUICK else [0.02, 0.05, 0.1, 0.2],
@@ -210,7 +210,7 @@ best = load_params_file(OUT / "grid" / "best.json")
 rows = df[df["point_id"] == res.best["point_id"]]
 failed = rows[~rows["success"].astype(bool)]
 pick = failed.head(2) if len(failed) else rows.head(1)
-scenarios = generate_scenarios("warehouse", n_scn, 3, **options)
+scenarios = generate_scenarios("traffic", n_scn, 3, **options)
 chosen = [scenarios[i] for i in pick["scenario_id"]]
 runs = simulate(chosen, "improved", params=best)
 fig, axes = plt.subplots(1, len(runs), figsize=(6 * len(runs), 6), squeeze=False)
