@@ -210,6 +210,10 @@ files = "scn/*.json"
 [planner]
 name = "improved"
 astar_safety_distance = "robot"
+[planner.dwa]             # the paper's DWA without the traffic rules: the data these tests read
+give_way = false
+blind_corner_caution = false
+step_aside = false
 [search]
 method = "gradient"
 [search.space]
