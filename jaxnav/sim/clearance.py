@@ -28,6 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.sim.obstacles import ROUTE, obstacle_positions, route_arc
+
 # Squared distances below this are floored before sqrt so the gradient stays finite at contact.
 _TINY2 = 1e-12
 
@@ -124,7 +126,6 @@ def swept_obstacle_gaps(xy0, xy1, v, omega, t0, dt, tracks, agents_before, hold)
     polyline, one linear piece per segment it crosses in the step (it may turn a corner), stands
     at its end (``stay``) or is gone from there (``vanish``), and stands still when held.
     """
-    from jaxnav.sim.obstacles import ROUTE, obstacle_positions, route_arc
     t0 = jnp.asarray(t0, jnp.float32)
     t1 = t0 + jnp.float32(dt)
     dr = xy1 - xy0
