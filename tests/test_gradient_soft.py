@@ -308,3 +308,28 @@ def test_bad_soft_options_name_the_field():
         with pytest.raises(ConfigError) as e:
             SoftOptions(**kwargs)
         assert e.value.field == field
+
+
+def test_gradients_are_finite_with_route_agents_that_give_way():
+    """A reactive agent meeting the robot head-on and a non-reactive one crossing: the soft
+    episode steps them by the simulator's rule (the hold decision stays discrete) and its
+    gradient stays finite."""
+    rows = ["@" * 18] + ["@" + "." * 16 + "@"] * 5 + ["@" * 18]
+    grid = Grid.from_rows(rows, 1.0)
+    agents = (ObstacleSpec("route", (15.5, 3.5), radius=0.3, waypoints=((15.5, 3.5), (1.5, 3.5)),
+                           speed=0.6, reactive=True, yield_gap=1.0),
+              ObstacleSpec("route", (8.5, 1.5), radius=0.3, waypoints=((8.5, 1.5), (8.5, 5.5)),
+                           speed=0.4, appear_at=1.0, at_end="vanish"))
+    scn = Scenario(grid=grid, start=(2.5, 3.5, 0.0), goal=(14.5, 3.5), obstacles=agents,
+                   time_limit=12.0, name="traffic")
+    cfg = DWAConfig.improved(n_v=5, n_omega=7, max_obstacles=2)
+    batch = batch_scenarios([scn], [np.array([scn.goal])], cfg)
+
+    def loss(p):
+        o = soft_batch(p, cfg, batch, 60, jnp.float32(0.3), SoftOptions())
+        return jnp.sum(-soft_objective(o, OBJ) + o.remaining_fraction + o.min_clearance)
+
+    grads = jax.jit(jax.grad(loss))(P)
+    for name, leaf in grads._asdict().items():
+        assert np.isfinite(float(leaf)), name
+    assert any(float(abs(leaf)) > 0 for leaf in grads)  # the weights do reach the loss
