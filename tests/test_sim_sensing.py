@@ -233,3 +233,28 @@ def test_compiles_once_across_inputs():
         a, b = rng.uniform(0, 3, (2, 2)).astype(np.float32)
         f(jnp.asarray(a), jnp.asarray(b), jnp.asarray(right), jnp.float32(res)).block_until_ready()
     assert f._cache_size() == 1
+
+
+@pytest.mark.parametrize("rows", [1, 3, 6, H - 1])
+def test_row_window_equals_full_scan_where_it_fits(rows):
+    """A window of ``rows`` rows gives the full scan's answer on every segment whose touched rows
+    it holds, and "not in sight" on every other one (the caller sizes it to the sensor range)."""
+    win = jax.jit(jax.vmap(lambda a, b, r, s: line_of_sight(a, b, r, s, rows),
+                           in_axes=(0, 0, None, None)))
+    seen_fit = seen_not = False
+    for seed in range(6):
+        occ = _random_map(seed)
+        _, right = row_blocked_neighbours(occ)
+        res = RESOLUTIONS[seed % 2]
+        segs = _segments(np.random.default_rng(100 + seed), occ, res)
+        a, b = jnp.asarray(segs[:, 0]), jnp.asarray(segs[:, 1])
+        full = np.asarray(_batched(a, b, jnp.asarray(right), jnp.float32(res)))
+        got = np.asarray(win(a, b, jnp.asarray(right), jnp.float32(res)))
+        ymin = np.minimum(segs[:, 0, 1], segs[:, 1, 1]) / res
+        ymax = np.maximum(segs[:, 0, 1], segs[:, 1, 1]) / res
+        span = np.floor(ymax) - np.maximum(np.ceil(ymin) - 1, 0) + 1  # rows touched
+        fits = span <= rows
+        seen_fit, seen_not = seen_fit or fits.any(), seen_not or (~fits).any()
+        np.testing.assert_array_equal(got[fits], full[fits])
+        assert not got[~fits].any()
+    assert seen_fit and seen_not

@@ -344,3 +344,26 @@ def test_sweep_config_takes_traffic_options():
         "count", "seed", "map_params"}
     assert set(generator_options("traffic")) == names
     assert generator_options("traffic")["encounters"][1] == ENCOUNTERS
+
+
+def test_the_line_of_sight_row_window_gives_the_full_scans_episodes(generated):
+    """The step scans a window of map rows sized to the sensor range (``sight_rows``); episodes
+    on traffic maps (96 rows) are the same as with every row scanned."""
+    import jax
+
+    from jaxnav.sim.api import global_plans
+    from jaxnav.sim.episode import batch_scenarios, sight_rows, simulate_batch_jit
+
+    scenarios = generated[0][:6]
+    config = DWAConfig.improved(max_obstacles=8)
+    kns = [pl.key_nodes for pl in global_plans(scenarios, "improved")]
+    batch = batch_scenarios(scenarios, kns, config)
+    h = batch.blocked_right.shape[1]
+    rows = sight_rows(scenarios, config, h)
+    assert batch.sight_rows.shape == (6, rows) and rows < h
+    full = batch._replace(sight_rows=np.tile(np.arange(h, dtype=np.int32), (6, 1)))
+    p = DWAParams.default()
+    a = simulate_batch_jit(p, config, jax.tree.map(np.asarray, batch), 400)
+    b = simulate_batch_jit(p, config, full, 400)
+    for name, x, y in zip(a._fields, a, b):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=name)

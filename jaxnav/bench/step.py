@@ -1,10 +1,11 @@
 """``jaxnav bench step``: what the simulator's world model costs per lane-step.
 
 One batch of traffic scenarios (route agents, padded to 8 slots) runs a fixed number of control
-steps (no early exit, so every lane steps every time) with the improved planner, three ways in
-one run: route agents sensed in line of sight (the default), the same agents sensed by range
-only, and each agent replaced by a linear obstacle with its first segment's velocity (the motion
-laws of the ghost family) sensed by range only. Reported: microseconds per lane-step (median of
+steps (no early exit, so every lane steps every time) with the improved planner, four ways in
+one run: route agents sensed in line of sight (the default: each query scans the rows within
+sensor range), the same with every map row scanned, the same agents sensed by range only, and
+each agent replaced by a linear obstacle with its first segment's velocity (the motion laws of
+the ghost family) sensed by range only. Reported: microseconds per lane-step (median of
 repeated calls) and each row's ratio to the last, so that the cost of line-of-sight sensing and
 of route agents reads directly.
 """
@@ -17,7 +18,8 @@ import time
 
 import numpy as np
 
-ROWS = ("route agents, line of sight", "route agents, range only", "linear obstacles, range only")
+ROWS = ("route agents, line of sight", "route agents, line of sight, every map row",
+        "route agents, range only", "linear obstacles, range only")
 
 
 def _linear_twin(scn):
@@ -37,7 +39,7 @@ def _linear_twin(scn):
 
 
 def run_step_bench(quick: bool = False, batch: int = 256, steps: int = 100) -> dict:
-    """Time the three rows; returns ``{"rows": [{"row", "us_per_lane_step", "ratio"}], ...}``."""
+    """Time the four rows; returns ``{"rows": [{"row", "us_per_lane_step", "ratio"}], ...}``."""
     import jax
 
     from jaxnav.dwa.types import DWAParams
@@ -55,12 +57,16 @@ def run_step_bench(quick: bool = False, batch: int = 256, steps: int = 100) -> d
     reps = -(-batch // n)
     variants = {
         ROWS[0]: (scenarios, SimOptions(sensing="line_of_sight")),
-        ROWS[1]: (scenarios, SimOptions(sensing="range")),
-        ROWS[2]: ([_linear_twin(s) for s in scenarios], SimOptions(sensing="range")),
+        ROWS[1]: (scenarios, SimOptions(sensing="line_of_sight")),
+        ROWS[2]: (scenarios, SimOptions(sensing="range")),
+        ROWS[3]: ([_linear_twin(s) for s in scenarios], SimOptions(sensing="range")),
     }
     rows = []
     for name, (scns, opts) in variants.items():
         b = batch_scenarios((scns * reps)[:batch], (kns * reps)[:batch], cfg)
+        if name == ROWS[1]:  # the full scan: a window of every row
+            h = b.blocked_right.shape[1]
+            b = b._replace(sight_rows=np.tile(np.arange(h, dtype=np.int32), (batch, 1)))
         b = jax.tree.map(jax.numpy.asarray, b)
         run = lambda: jax.block_until_ready(simulate_batch_jit(params, cfg, b, max_steps=steps,
                                                               options=opts))

@@ -149,6 +149,8 @@ class EpisodeBatch(NamedTuple):
     blocked_left: jax.Array  # shape=(E, H, W), int16: nearest blocked column <= x in row (-1 out)
     blocked_right: jax.Array  # shape=(E, H, W), int16: nearest blocked column >= x (W = out)
     resolution: jax.Array  # shape=(E,), float32, m per cell of blocked_left/right
+    sight_rows: jax.Array  # shape=(E, R), int32: 0 .. R-1; R (static, the shape) is the map
+    # rows a line-of-sight query scans, enough for the sensor range (:func:`sight_rows`)
     start: jax.Array  # shape=(E, 3), float32: x m, y m, theta rad
     goal: jax.Array  # shape=(E, 2), float32, m
     key_nodes: jax.Array  # shape=(E, M, 2), float32, m: route to follow, last real node = goal;
@@ -304,6 +306,19 @@ def batch_shapes(scenarios: Sequence[Scenario], key_nodes_list, *, subdivide=Non
             "waypoints": up(max(route_points(s.obstacles) for s in scenarios))}
 
 
+def sight_rows(scenarios: Sequence[Scenario], config: DWAConfig, height: int) -> int:
+    """Map rows a line-of-sight query scans (:func:`jaxnav.sim.sensing.line_of_sight`'s
+    ``rows``): every segment the step tests fits. Sensed obstacles' centres lie within
+    ``sensor_range`` plus their radius (taken as at least 1 m, so that chunks of one set agree),
+    blind-corner probes within :data:`BLIND_AHEAD_M` plus :data:`BLIND_SIDE_M`; rounded up to 8
+    rows (chunks share a compilation), at most ``height``."""
+    radius = max([1.0] + [o.radius for s in scenarios for o in s.obstacles])
+    reach = max(config.sensor_range + radius, max(BLIND_AHEAD_M) + max(BLIND_SIDE_M))
+    res = min(s.grid.resolution for s in scenarios)
+    rows = math.ceil(reach / res + 1e-6) + 2
+    return int(min(height, -(-rows // 8) * 8))
+
+
 def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWAConfig, *,
                     shapes: dict | None = None, subdivide: int | None = None,
                     world_cache: MutableMapping | None = None) -> EpisodeBatch:
@@ -335,6 +350,8 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
     (h, w), world_shape, m = shapes["map"], shapes["world"], shapes["key_nodes"]
     n_wp = shapes.get("waypoints") or max(route_points(s.obstacles) for s in scenarios)
     dt = config.dt
+    window = np.arange(shapes.get("sight_rows") or sight_rows(scenarios, config, h),
+                       dtype=np.int32)
     cache = {} if world_cache is None else world_cache  # by grid: many scenarios on one map
     cols = {name: [] for name in EpisodeBatch._fields}
     for s, kn in zip(scenarios, key_nodes_list):
@@ -363,6 +380,7 @@ def batch_scenarios(scenarios: Sequence[Scenario], key_nodes_list, config: DWACo
         cols["blocked_left"].append(left)
         cols["blocked_right"].append(right)
         cols["resolution"].append(np.float32(s.grid.resolution))
+        cols["sight_rows"].append(window)
         cols["start"].append(np.asarray(s.start, np.float32))
         cols["goal"].append(np.asarray(s.goal, np.float32))
         cols["key_nodes"].append(nodes.astype(np.float32))
@@ -678,14 +696,16 @@ BLIND_STOP_BUFFER_M = 1.0
 
 
 def blind_corner_speed(xy, nodes, n, index, origin, world: StaticWorld, blocked_right,
-                       resolution, params: DWAParams, config: DWAConfig) -> jax.Array:
+                       resolution, params: DWAParams, config: DWAConfig,
+                       rows: int | None = None) -> jax.Array:
     """The fastest the robot may go (m/s, shape ()) so that it can stop before every route
     point ahead (:data:`BLIND_AHEAD_M`) beside which lies free space it cannot see: a point
     :data:`BLIND_SIDE_M` to the side of the route there, free by the distance field
     (:data:`BLIND_FREE_M`) and out of the robot centre's line of sight, is a side aisle from
     which a person or forklift may step out. From the point ``s`` m ahead the robot must stop
     :data:`BLIND_STOP_BUFFER_M` short, braking at ``a_max``: ``sqrt(caution_speed^2 + 2 a_max
-    max(s - buffer, 0))``; ``v_max`` where nothing is hidden."""
+    max(s - buffer, 0))``; ``v_max`` where nothing is hidden. ``rows``: the line-of-sight
+    window (:func:`sight_rows`; None scans every row)."""
     from jaxnav.dwa.scoring import static_clearance
     ahead = jnp.asarray(BLIND_AHEAD_M, jnp.float32)
     pts = jax.vmap(lambda L: route_target(xy, nodes, n, index, origin, L))(ahead)  # (J, 2)
@@ -698,7 +718,7 @@ def blind_corner_speed(xy, nodes, n, index, origin, world: StaticWorld, blocked_
     probes = pts[:, None, :] + side[None, :, None] * normal[:, None, :]  # (J, S, 2)
     flat = probes.reshape(-1, 2)
     free = static_clearance(flat[:, 0], flat[:, 1], world) >= BLIND_FREE_M
-    hidden = free & ~sees(xy, flat, blocked_right, resolution)
+    hidden = free & ~sees(xy, flat, blocked_right, resolution, rows)
     hidden = jnp.any(hidden.reshape(probes.shape[:2]), axis=1) & (dn > 1e-6)  # (J,)
     s = jnp.sqrt(jnp.sum((pts - xy[None, :]) ** 2, axis=-1))  # straight-line, <= route arc
     v = jnp.sqrt(params.caution_speed ** 2
@@ -795,8 +815,10 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     t = carry.k.astype(jnp.float32) * dt
     agents = carry.agents
     los = options.sensing == "line_of_sight"
+    rows = episode.sight_rows.shape[-1]
     sensed = sense(episode.tracks, t, xy, config.sensor_range, agents, dt,
-                   episode.blocked_right if los else None, episode.resolution if los else None)
+                   episode.blocked_right if los else None, episode.resolution if los else None,
+                   rows)
     vel2 = sensed.velocity[:, 0] ** 2 + sensed.velocity[:, 1] ** 2
     tracked = jnp.where((sensed.mask & (vel2 > 1e-6))[:, None], sensed.velocity,
                         carry.tracked_velocity)
@@ -824,7 +846,7 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
         if config.blind_corner_caution:
             limit = jnp.minimum(limit, blind_corner_speed(
                 xy, nodes, n, i, carry.route_origin, episode.world, episode.blocked_right,
-                episode.resolution, params, config))
+                episode.resolution, params, config, rows))
         limit = jnp.where(aside, jnp.maximum(limit, STEP_ASIDE_SPEED), limit)
         out = controller(params, config, carry.robot, target, episode.goal, episode.world,
                          sensed, speed_limit=limit)

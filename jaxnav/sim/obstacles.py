@@ -243,11 +243,13 @@ def advance_agents(tracks: ObstacleTracks, t, agents: AgentState, robot_xy, robo
 
 
 def sense(tracks: ObstacleTracks, t, robot_xy, sensor_range, agents: AgentState | None = None,
-          dt=0.1, blocked_right=None, resolution=None) -> Obstacles:
+          dt=0.1, blocked_right=None, resolution=None, rows: int | None = None) -> Obstacles:
     """What the robot senses at time ``t``: every present obstacle whose disc comes within
     ``sensor_range`` (m) of the robot centre ``robot_xy`` ``(2,)`` and, with ``blocked_right``
     (the episode's ``(H, W)`` row neighbours) and ``resolution`` given, whose centre the robot's
-    centre sees (the segment between them crosses no blocked cell).
+    centre sees (the segment between them crosses no blocked cell; ``rows``: the static row
+    window of :func:`jaxnav.sim.sensing.line_of_sight`, which must hold ``sensor_range`` plus
+    the largest radius).
 
     Returns :class:`jaxnav.dwa.Obstacles` with the current positions and velocities (K slots,
     ``mask`` = present & within range [& in sight]).
@@ -259,5 +261,5 @@ def sense(tracks: ObstacleTracks, t, robot_xy, sensor_range, agents: AgentState 
     gap = jnp.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1]) - tracks.radius
     mask = obstacles_present(tracks, t, agents, dt) & (gap <= sensor_range)
     if blocked_right is not None:
-        mask = mask & sees(xy, pos, blocked_right, resolution)
+        mask = mask & sees(xy, pos, blocked_right, resolution, rows)
     return Obstacles(position=pos, velocity=vel, radius=tracks.radius, mask=mask)

@@ -3,7 +3,8 @@
 :func:`line_of_sight` (JAX, one query; vmap it, or use :func:`sees`) scans all rows at once: the
 segment's part in a row's strip spans a run of columns, which holds a blocked cell iff the nearest
 blocked column at or right of its first one (``blocked_right``, from
-:func:`jaxnav.sim.clearance.row_blocked_neighbours`) is within it. O(H) per query, no sampling.
+:func:`jaxnav.sim.clearance.row_blocked_neighbours`) is within it. O(H) per query, no sampling;
+with ``rows`` given, O(rows): only the window of rows from the segment's lowest one is scanned.
 :func:`line_of_sight_numpy` is the float64 host reference (Liang-Barsky, cell by cell).
 
 Boundary rule: blocked cells are *closed* squares and the map's edge belongs to the (blocked)
@@ -23,7 +24,7 @@ _FLAT = 1e-20
 
 
 def line_of_sight(a: jax.Array, b: jax.Array, blocked_right: jax.Array,
-                  resolution: jax.Array) -> jax.Array:
+                  resolution: jax.Array, rows: int | None = None) -> jax.Array:
     """True iff the closed segment ``a``-``b`` (each ``(2,)``, m) stays strictly inside the map
     and meets no blocked cell square (closed squares: touching blocks). Shape ``()``, bool.
 
@@ -32,6 +33,8 @@ def line_of_sight(a: jax.Array, b: jax.Array, blocked_right: jax.Array,
         blocked_right: int ``(H, W)``: per cell the nearest blocked column at or right of it in
             its row, ``W`` if none (:func:`jaxnav.sim.clearance.row_blocked_neighbours`).
         resolution: shape=(), m per cell (may be traced).
+        rows: static; scan only this many map rows, from the lowest the segment touches. A
+            segment that touches more rows is reported *not* in sight. None: every row.
     """
     h, w = blocked_right.shape
     res = jnp.asarray(resolution, jnp.float32)
@@ -43,8 +46,16 @@ def line_of_sight(a: jax.Array, b: jax.Array, blocked_right: jax.Array,
     ymin, ymax = jnp.minimum(ay, by), jnp.maximum(ay, by)
     inside = (xmin > 0) & (xmax < w * res) & (ymin > 0) & (ymax < h * res)
 
-    edges = jnp.arange(h + 1, dtype=jnp.float32) * res  # shape=(H+1,): row boundaries, m
-    lo, hi = edges[:-1], edges[1:]  # shape=(H,)
+    if rows is None or rows >= h:
+        row = jnp.arange(h)  # shape=(R,): the rows scanned
+        fits = jnp.bool_(True)
+    else:
+        # Rows whose closed strip meets [ymin, ymax]: ceil(ymin/res) - 1 .. floor(ymax/res).
+        first = jnp.clip(jnp.ceil(ymin / res) - 1.0, 0, h - rows).astype(jnp.int32)
+        row = first + jnp.arange(rows)
+        fits = jnp.floor(ymax / res) <= (first + rows - 1).astype(jnp.float32)
+    lo = row.astype(jnp.float32) * res  # shape=(R,): the rows' lower and upper edges, m
+    hi = (row + 1).astype(jnp.float32) * res
     touched = (lo <= ymax) & (ymin <= hi)  # closed strip meets the segment's y-range
     # The segment's x-range over y in [max(lo, ymin), min(hi, ymax)]: x(y) = ax + (y - ay) dx/dy
     # (exact at the ends, and for slopes like 1 or 2 at every cell corner); all of it if flat.
@@ -61,17 +72,17 @@ def line_of_sight(a: jax.Array, b: jax.Array, blocked_right: jax.Array,
     # Columns whose closed square [c, c+1] * res meets [xa, xb]: ceil(xa/res)-1 .. floor(xb/res).
     c_lo = jnp.clip(jnp.ceil(xa / res) - 1.0, 0, w - 1).astype(jnp.int32)
     c_hi = jnp.clip(jnp.floor(xb / res), 0, w - 1).astype(jnp.int32)
-    nearest = blocked_right[jnp.arange(h), c_lo].astype(jnp.int32)  # shape=(H,)
+    nearest = blocked_right[row, c_lo].astype(jnp.int32)  # shape=(R,)
     hit = touched & (nearest <= c_hi)
-    return inside & ~jnp.any(hit)
+    return inside & fits & ~jnp.any(hit)
 
 
 def sees(observer_xy: jax.Array, targets_xy: jax.Array, blocked_right: jax.Array,
-         resolution: jax.Array) -> jax.Array:
+         resolution: jax.Array, rows: int | None = None) -> jax.Array:
     """:func:`line_of_sight` from ``observer_xy`` ``(2,)`` to each of ``targets_xy`` ``(K, 2)``
     (m). Shape ``(K,)``, bool."""
-    return jax.vmap(line_of_sight, in_axes=(None, 0, None, None))(
-        observer_xy, targets_xy, blocked_right, resolution)
+    one = lambda b: line_of_sight(observer_xy, b, blocked_right, resolution, rows)
+    return jax.vmap(one)(targets_xy)
 
 
 def _segment_meets_box(ax, ay, dx, dy, x0, y0, x1, y1) -> np.ndarray:
