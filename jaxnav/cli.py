@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from jaxnav.errors import ConfigError, JaxnavError
+from jaxnav.outputs import GIF_SUFFIXES, check_output_file
 
 
 class UsageError(JaxnavError):
@@ -80,7 +81,7 @@ def plan_summary(res) -> dict:
 
 
 def cmd_plan(args) -> int:
-    _check_output_file(args.plot, "--plot")
+    check_output_file(args.plot, "--plot")
     from jaxnav.astar import plan
     from jaxnav.maps import load_map
     grid = load_map(args.map, resolution=args.resolution)
@@ -256,8 +257,15 @@ def cmd_bench(args) -> int:
         result, table = run_step_bench(quick=args.quick), format_step_table
     else:
         from jaxnav.bench.sweep import FAMILIES, format_sweep_table, run_sweep_bench
-        for family in FAMILIES:  # one JSON object (or table) per scenario family
-            result = run_sweep_bench(quick=args.quick, family=family)
+        for name, v in (("--episodes", args.episodes), ("--chunk", args.chunk),
+                        ("--devices", args.devices), ("--lanes", args.lanes)):
+            if v is not None and v < 1:
+                raise ConfigError(f"must be a positive integer, got {v}", field=name)
+        families = FAMILIES if args.family is None else (args.family,)
+        for family in families:  # one JSON object (or table) per scenario family
+            result = run_sweep_bench(quick=args.quick, family=family, episodes=args.episodes,
+                                     chunk_episodes=args.chunk, devices=args.devices,
+                                     lanes=args.lanes)
             if args.json:
                 _print_json(result)
             else:
@@ -283,8 +291,8 @@ def cmd_simulate(args) -> int:
         from jaxnav.params import load_params_file
         params = load_params_file(args.params)
     config = _dwa_options(args.planner, args.dwa)
-    _check_output_file(args.plot, "--plot")
-    _check_output_file(args.gif, "--gif", GIF_SUFFIXES)
+    check_output_file(args.plot, "--plot")
+    check_output_file(args.gif, "--gif", GIF_SUFFIXES)
     scenarios = [load_scenario(p) for p in args.scenarios]  # validate all before any work
     keep = args.json or args.plot is not None or args.gif is not None
     results = simulate(scenarios, planner=args.planner, params=params, keep_trajectory=keep,
@@ -315,30 +323,6 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-#: File types the figure options write (matplotlib's raster and vector formats; GIF frames).
-FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
-GIF_SUFFIXES = (".gif",)
-
-
-def _check_output_file(path, option: str, suffixes=FIGURE_SUFFIXES) -> None:
-    """Fail before any work when a figure could not be written to ``path`` (an option's value;
-    None: not asked for): a file name with one of ``suffixes`` in a writable folder."""
-    if path is None:
-        return
-    p = Path(path)
-    if p.suffix.lower() not in suffixes:
-        raise ConfigError(f"{path}: expected a file name ending in {' / '.join(suffixes)}",
-                          field=option)
-    folder = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise ConfigError(f"{path} is a folder, expected a file name", field=option)
-    if not folder.is_dir():
-        why = "is not a folder" if folder.exists() else "does not exist"
-        raise ConfigError(f"folder {folder} {why}", field=option)
-    if not os.access(folder, os.W_OK):
-        raise ConfigError(f"folder {folder} is not writable", field=option)
-
-
 #: The flag of ``jaxnav generate`` that sets each generator keyword.
 _GENERATE_FLAGS = {"size_m": "--size-m", "resolution": "--resolution", "width": "--size",
                    "height": "--size", "density": "--density"}
@@ -351,7 +335,7 @@ def _parse_generator_options(items, kind: str, scenarios: bool, given: dict) -> 
     already ``given``."""
     import tomllib
 
-    from jaxnav.sweep.config import _GENERATE_OPTIONS, check_generator_options
+    from jaxnav.sweep.config import GENERATE_OPTIONS, check_generator_options
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
@@ -368,7 +352,7 @@ def _parse_generator_options(items, kind: str, scenarios: bool, given: dict) -> 
         if key in given:
             raise UsageError(f"given twice: use {_GENERATE_FLAGS[key]} or --option, not both",
                              field=f"--option {key}")
-        if key in _GENERATE_OPTIONS and not scenarios:
+        if key in GENERATE_OPTIONS and not scenarios:
             raise UsageError("a scenario option: only with --scenarios",
                              field=f"--option {key}")
     check_generator_options(kind, out, field="--option")
@@ -422,6 +406,14 @@ def cmd_compare(args) -> int:
     print(res.markdown)
     print(f"jaxnav compare: table at {res.out_dir / 'comparison.md'} ({res.wall_s:.0f} s)",
           file=sys.stderr)
+    return 0
+
+
+# ----------------------------------------------------------------------------- solvability
+def cmd_solvability(args) -> int:
+    from jaxnav.reproduce.solvability import solvability_report
+    print(solvability_report(args.scenarios, results=args.results, cell=args.cell, csv=args.csv,
+                             witness=args.witness))
     return 0
 
 
@@ -641,10 +633,34 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="the summary as one JSON object")
     s.set_defaults(func=cmd_verify)
 
+    s = sub.add_parser("solvability", help="which scenarios any planner could solve",
+                       description="Space-time reachability of an omniscient holonomic disc "
+                       "robot: an optimistic bound and a lattice witness per scenario, and, "
+                       "with --witness, a verified trajectory of the scenario's own unicycle "
+                       "robot that knows the obstacles' future.")
+    s.add_argument("scenarios", nargs="+", help="scenario files or globs")
+    s.add_argument("--results", type=Path, help="a planner's results (jaxnav simulate --json "
+                   "lines) to split its failures by the bounds")
+    s.add_argument("--cell", type=float, default=0.05, help="grid cell side, m (default 0.05)")
+    s.add_argument("--csv", type=Path, help="write one row per scenario here")
+    s.add_argument("--witness", type=Path, metavar="JSONL",
+                   help="also search, for each scenario (with --results: each the planner "
+                        "failed), a successful trajectory of the scenario's unicycle robot that "
+                        "knows the obstacles' future, and write those found here (check them "
+                        "with jaxnav verify)")
+    s.set_defaults(func=cmd_solvability)
+
     s = sub.add_parser("bench", help="measure speed (the one place that measures)")
     s.add_argument("what", choices=["astar", "dwa", "step", "sweep"])
     s.add_argument("--quick", action="store_true", help="fewer repetitions")
     s.add_argument("--json", action="store_true")
+    g = s.add_argument_group("sweep only")
+    g.add_argument("--family", choices=["warehouse", "traffic"],  # jaxnav.bench.sweep.FAMILIES
+                   help="one scenario family (default: each in turn)")
+    g.add_argument("--episodes", type=int, help="scenarios in the sweep (default 1000)")
+    g.add_argument("--chunk", type=int, help="episodes per chunk file")
+    g.add_argument("--devices", type=int, help="host CPU devices (default 1)")
+    g.add_argument("--lanes", type=int, help="lanes per device")
     s.set_defaults(func=cmd_bench)
 
     s = sub.add_parser("demo", help="the main job of `make demo`")

@@ -9,7 +9,8 @@ import pytest
 from jaxnav.baselines import rrt_plan
 from jaxnav.dwa.types import DWAConfig
 from jaxnav.grid import Grid
-from jaxnav.sim import get_pipeline, pipelines, simulate
+from jaxnav.pipelines import get_pipeline, pipelines
+from jaxnav.sim import simulate
 from jaxnav.sim.examples import room_scenarios
 from jaxnav.sim.scenario import Scenario, save_scenario
 

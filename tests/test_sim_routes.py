@@ -12,8 +12,8 @@ import pytest
 from jaxnav.dwa.types import DWAConfig, DWAParams
 from jaxnav.errors import ScenarioError
 from jaxnav.grid import Grid
-from jaxnav.sim.clearance import swept_obstacle_gaps
 from jaxnav.sim.episode import SimOptions, batch_scenarios, simulate_batch_jit
+from jaxnav.sim.obstacle_clearance import swept_obstacle_gaps
 from jaxnav.sim.obstacles import (
     AgentState,
     obstacle_positions,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from jaxnav.cli import main
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
 from jaxnav.reproduce.solvability import (
@@ -15,7 +16,6 @@ from jaxnav.reproduce.solvability import (
     TIMEOUT,
     _propagate,
     half_widths,
-    main,
     motion_arrays,
     solvability,
     solvability_table,
@@ -230,7 +230,7 @@ def test_cli_witnesses_and_files(tmp_path, capsys):
     import json
     f = _failed_navigation(tmp_path)
     out, csv = tmp_path / "w.jsonl", tmp_path / "s.csv"
-    assert main([str(f), "--results", str(tmp_path / "results" / "improved.jsonl"),
+    assert main(["solvability", str(f), "--results", str(tmp_path / "results" / "improved.jsonl"),
                  "--csv", str(csv), "--witness", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| optimistic | 1 (100.0 %)" in text and "unicycle witnesses: 1 of 1" in text
@@ -251,7 +251,7 @@ def test_bad_input(tmp_path, capsys):
                        ([str(f), "--results", str(tmp_path)], str(tmp_path)),
                        ([str(f), "--csv", str(tmp_path / "no" / "s.csv")], "--csv"),
                        ([str(f), "--witness", str(tmp_path / "w.txt")], "--witness")):
-        assert main(args) == 2, args
+        assert main(["solvability", *args]) == 2, args
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and what in err, (args, err)
 

@@ -146,7 +146,7 @@ def test_kill_9_of_the_cli_then_resume(tiny, tmp_path):
     _root, cfg, ref = tiny
     out = tmp_path / "killed"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    proc = subprocess.Popen([sys.executable, "-m", "jaxnav.sweep", str(cfg), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "jaxnav.cli", "sweep", str(cfg), "--out", str(out),
                              "--quiet"], env=env, stderr=subprocess.PIPE)
     try:
         deadline = time.time() + 300
@@ -175,7 +175,7 @@ def test_two_local_devices_same_rows(tiny, tmp_path):
     out = tmp_path / "two"
     env = dict(os.environ, JAX_PLATFORMS="cpu",
                XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(cfg), "--out", str(out),
+    r = subprocess.run([sys.executable, "-m", "jaxnav.cli", "sweep", str(cfg), "--out", str(out),
                         "--quiet"], env=env, check=False, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "manifest.json").read_text())

@@ -255,16 +255,16 @@ def test_kill_9_then_resume_gives_the_same_rows(tmp_path, reference, wait_chunks
     pd.testing.assert_frame_equal(load_results(out), ref)
 
 
-def test_module_cli_exit_codes(tmp_path):
+def test_cli_exit_codes_in_a_subprocess(tmp_path):
     bad = write_cfg(tmp_path, TOML.replace("alpha =", "alpah ="), "bad.toml")
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(bad), "--out",
+    r = subprocess.run([sys.executable, "-m", "jaxnav.cli", "sweep", str(bad), "--out",
                         str(tmp_path / "o")], check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "search.space.alpah" in lines[0] and "bad.toml" in lines[0]
     assert not (tmp_path / "o").exists()
-    r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(bad), "--backend", "mpi"],
+    r = subprocess.run([sys.executable, "-m", "jaxnav.cli", "sweep", str(bad), "--backend", "mpi"],
                        check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
 
@@ -357,7 +357,7 @@ def test_cli_resume_with_a_list_as_manifest_exits_2(tmp_path, reference):
     (out / "manifest.json").write_text("[1]\n")
     before = snapshot(out)
     env = dict(os.environ, JAX_PLATFORMS="cpu", JAXNAV_CACHE_DIR="off")
-    r = subprocess.run([sys.executable, "-m", "jaxnav.sweep", str(cfg), "--out", str(out),
+    r = subprocess.run([sys.executable, "-m", "jaxnav.cli", "sweep", str(cfg), "--out", str(out),
                         "--resume"], check=False, capture_output=True, text=True, env=env)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()

@@ -415,9 +415,3 @@ def format_astar_table(result: dict) -> str:
                      f"{_f(c.get('increment_mb'), '{:.0f}')} | "
                      f"{_f(c.get('workspace_mb'), '{:.0f}')} |")
     return "\n".join(lines) + "\n"
-
-
-if __name__ == "__main__":  # python -m jaxnav.bench.astar [--quick]
-    res = run_astar_bench(quick="--quick" in sys.argv)
-    print(format_astar_table(res))
-    print(json.dumps(res, default=float))

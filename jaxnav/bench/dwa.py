@@ -311,7 +311,3 @@ def format_dwa_table(result: dict) -> str:
         lines.append(f"1-minute load average before/after: {result['load_avg'][0]} / "
                      f"{result['load_avg'][1]} (on {os.cpu_count()} cores)")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    print(format_dwa_table(run_dwa_bench(quick=True)))

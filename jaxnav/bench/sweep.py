@@ -174,19 +174,3 @@ def format_sweep_table(result: dict) -> str:
              "default parameters)"]
     lines += [f"  {k:<{w}}  {v}" for k, v in rows]
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    import argparse
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--episodes", type=int, default=None)
-    ap.add_argument("--chunk", type=int, default=None)
-    ap.add_argument("--devices", type=int, default=None, help="host CPU devices (default 1)")
-    ap.add_argument("--lanes", type=int, default=None, help="lanes per device")
-    ap.add_argument("--family", choices=FAMILIES, default="warehouse")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args()
-    r = run_sweep_bench(a.quick, episodes=a.episodes, chunk_episodes=a.chunk,
-                        devices=a.devices, lanes=a.lanes, family=a.family)
-    print(json.dumps(r) if a.json else format_sweep_table(r))

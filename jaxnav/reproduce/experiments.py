@@ -500,7 +500,7 @@ def meeting_obstacle(route, fraction: float, motion: str, speed: float, t_meet: 
 
 
 def _improved_plan(grid, s_cell, g_cell):
-    from jaxnav.sim.api import improved_safety_distance
+    from jaxnav.pipelines.planning import improved_safety_distance
     from jaxnav.sim.scenario import DEFAULT_ROBOT_RADIUS
     cfg = AStarConfig.improved(safety_distance=improved_safety_distance(grid,
                                                                         DEFAULT_ROBOT_RADIUS))

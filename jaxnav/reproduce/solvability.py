@@ -32,19 +32,17 @@ that :mod:`jaxnav.verify` checks (finding none proves nothing).
     from jaxnav.reproduce.solvability import solvability
     print(solvability("scenarios/warehouse-s7-00012.json"))
 
-    python -m jaxnav.reproduce.solvability "out/navigation/scenarios/*.json" \\
+    jaxnav solvability "out/navigation/scenarios/*.json" \\
         --results out/navigation/results/improved.jsonl --csv solvability.csv \\
         --witness witnesses.jsonl   # then: jaxnav verify witnesses.jsonl out/.../*.json
 """
 
 from __future__ import annotations
 
-import argparse
 import glob
 import heapq
 import json
 import math
-import sys
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
@@ -55,6 +53,7 @@ import numpy as np
 
 from jaxnav.errors import ConfigError, JaxnavError
 from jaxnav.grid import Grid
+from jaxnav.outputs import check_output_file
 
 #: Outcome codes of the reachability kernel (the simulator's ``reason`` names).
 GOAL, COLLISION, TIMEOUT = 1, 2, 3
@@ -704,51 +703,33 @@ def _read_results(path: Path) -> dict[str, str]:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m jaxnav.reproduce.solvability",
-        description="Which scenarios any planner could solve: space-time reachability of an "
-                    "omniscient holonomic disc robot (an optimistic bound and a lattice witness).")
-    ap.add_argument("scenarios", nargs="+", help="scenario files or globs")
-    ap.add_argument("--results", type=Path, help="a planner's results (jaxnav simulate --json "
-                    "lines) to split its failures by the bounds")
-    ap.add_argument("--cell", type=float, default=0.05, help="grid cell side, m (default 0.05)")
-    ap.add_argument("--csv", type=Path, help="write one row per scenario here")
-    ap.add_argument("--witness", type=Path, metavar="JSONL",
-                    help="also search, for each scenario (with --results: each the planner "
-                         "failed), a successful trajectory of the scenario's unicycle robot that "
-                         "knows the obstacles' future, and write those found here (check them "
-                         "with jaxnav verify)")
-    a = ap.parse_args(argv)
-    try:
-        from jaxnav.cli import _check_output_file
-        _check_output_file(a.csv, "--csv", (".csv",))
-        _check_output_file(a.witness, "--witness", (".jsonl", ".json"))
-        results = _read_results(a.results) if a.results else None
-        files = [f for p in a.scenarios for f in (sorted(glob.glob(p)) or [p])]
-        rows = solvability_table(files, cell=a.cell)
-    except JaxnavError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    if a.csv:
+def solvability_report(scenarios, *, results=None, cell: float = 0.05, csv=None,
+                       witness=None) -> str:
+    """What ``jaxnav solvability`` prints: :func:`summarise` of the scenario files (paths or
+    globs) ``scenarios``, split by a planner's ``results`` (JSON lines) if given. ``csv``: also
+    write one row per scenario there; ``witness``: also search a :func:`unicycle_witness` for
+    each scenario (with ``results``: each the planner failed) and write those found there.
+    Output names are checked before any work."""
+    check_output_file(csv, "--csv", (".csv",))
+    check_output_file(witness, "--witness", (".jsonl", ".json"))
+    by_name = _read_results(results) if results else None
+    files = [f for p in scenarios for f in (sorted(glob.glob(str(p))) or [str(p)])]
+    rows = solvability_table(files, cell=cell)
+    if csv:
         import pandas as pd
-        pd.DataFrame([asdict(r) for r in rows]).to_csv(a.csv, index=False)
-    print(summarise(rows, results))
-    if results is not None:
-        missing = sum(r.scenario not in results for r in rows)
+        pd.DataFrame([asdict(r) for r in rows]).to_csv(csv, index=False)
+    text = summarise(rows, by_name)
+    if by_name is not None:
+        missing = sum(r.scenario not in by_name for r in rows)
         if missing:
-            print(f"\n{missing} of the scenarios have no result in {a.results}")
-    if a.witness:
-        # the planner's failures (all scenarios without --results), unless already ruled out
+            text += f"\n\n{missing} of the scenarios have no result in {results}"
+    if witness:
+        # the planner's failures (all scenarios without results), unless already ruled out
         todo = [f for f, r in zip(files, rows) if r.optimistic == "goal" and (
-            results is None or results.get(r.scenario, "goal") != "goal")]
-        found = [w for w in (unicycle_witness(f, cell=a.cell) for f in todo) if w is not None]
-        with open(a.witness, "w") as fh:
+            by_name is None or by_name.get(r.scenario, "goal") != "goal")]
+        found = [w for w in (unicycle_witness(f, cell=cell) for f in todo) if w is not None]
+        with open(witness, "w") as fh:
             fh.writelines(json.dumps(w) + "\n" for w in found)
-        print(f"\nunicycle witnesses: {len(found)} of {len(todo)} scenarios, in {a.witness} "
-              "(check them with jaxnav verify)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        text += (f"\n\nunicycle witnesses: {len(found)} of {len(todo)} scenarios, in {witness} "
+                 "(check them with jaxnav verify)")
+    return text

@@ -1,28 +1,14 @@
 """``simulate``: plan globally on the CPU, then run every scenario's episode in one batched call.
 
-Pipelines (``planner=``) pair a global planner with a local-planner configuration:
-
-- ``"improved"``: improved A* (``AStarConfig.improved()``) + improved DWA
-  (``DWAConfig.improved()``: heads for the next key node), with replanning: when a static
-  obstacle that was not on the map (``static``, any ``appear_at``) is perceived (present and
-  within the sensor range) and blocks the rest of the route (comes within its radius + the robot
-  radius + ``safety_distance`` of it), the episode is replanned from where the robot is, with that
-  obstacle (and every other static one perceived so far) marked on the map; ``replans`` counts
-  them.
-- ``"traditional"``: traditional A* (``AStarConfig.traditional()``) + traditional DWA
-  (``DWAConfig.traditional()``: heads for the final goal; the key nodes are still computed and
-  reported); no replanning.
-
-**Planning in the robot's configuration space.** Both A* variants search a map whose cells are
-blocked where the robot disc would come within ``robot_radius + margin`` of a blocked square
-(:func:`planning_grid`), so the path is one the robot can follow; a path through cells beside a
-rack (0.125 m from it on a 0.25 m map) would put a 0.3 m robot into the rack. The margin is the
-first of ``(safety_distance, hard_margin, none)`` that leaves a path (:func:`plan_routes`); the
-start and goal cells and their surroundings that are no worse than the start (goal) itself are
-kept free, so a robot starting near a wall still gets a path out.
-
-Further pipelines (``"astar-apf"``, ``"rrt-dwa"``) are added with :func:`register_pipeline`; a
-pipeline may bring its own local controller (same signature as ``jaxnav.dwa.dwa_step``).
+``planner=`` names a pipeline of :mod:`jaxnav.pipelines` (or is a
+:class:`~jaxnav.pipelines.Pipeline`): ``"improved"`` (improved A* + improved DWA, with
+replanning: when a static obstacle that was not on the map (``static``, any ``appear_at``) is
+perceived (present and within the sensor range) and blocks the rest of the route (comes within
+its radius + the robot radius + ``safety_distance`` of it), the episode is replanned from where
+the robot is, with that obstacle (and every other static one perceived so far) marked on the
+map; ``replans`` counts them), ``"traditional"`` (traditional A* + traditional DWA, no
+replanning), ``"astar-apf"`` and ``"rrt-dwa"``. A pipeline may bring its own local controller
+(same signature as ``jaxnav.dwa.dwa_step``).
 """
 
 from __future__ import annotations
@@ -30,20 +16,21 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import numpy as np
 
 from jaxnav.dwa.types import DWAConfig, DWAParams, decimal_float32
 from jaxnav.errors import ConfigError
+from jaxnav.pipelines import GlobalPlan, Pipeline, ReplanRequest, get_pipeline
+from jaxnav.pipelines.planning import astar_plans
 from jaxnav.sim.episode import (
     REASONS,
     SimOptions,
-    _pad_chunk,
     auto_subdivide,
     batch_scenarios,
     batch_shapes,
+    pad_chunk,
     robot_config,
     run_blocks,
     run_chunked,
@@ -70,275 +57,7 @@ def _tree_take(out, n):
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
 
-@dataclass(frozen=True)
-class GlobalPlan:
-    """What a global planner hands the simulator, for one scenario."""
-
-    found: bool
-    path: np.ndarray  # shape=(N, 2), float64, m: the planned path (cell centres)
-    key_nodes: np.ndarray  # shape=(M, 2), float64, m: the path skeleton the robot follows
-    plan_time_s: float  # s, wall
-    metrics: dict = field(default_factory=dict)  # plan_* extras for the result (JSON-able)
-
-
-@dataclass(frozen=True)
-class Pipeline:
-    """A named global planner + local planner combination.
-
-    Attributes:
-        name: the ``planner=`` value.
-        plan: ``plan(scenarios, params, configs) -> list[GlobalPlan]`` (CPU; ``configs`` are the
-            per-scenario DWA configurations, robot overrides applied).
-        dwa_config: factory of the base local-planner configuration.
-        controller: local controller with ``dwa_step``'s signature, or None for ``dwa_step``.
-        replan: ``replan(requests, params) -> list[key_nodes | None]`` or None (no replanning);
-            each request is a :class:`ReplanRequest`; None in the answer keeps the old route.
-        astar: for pipelines whose global planner is A* in configuration space
-            (:func:`plan_routes`): factory of its ``AStarConfig``, so that
-            :func:`global_plans` can plan with another one (a sweep's smoothing distance D);
-            None for other planners.
-    """
-
-    name: str
-    plan: Callable[[Sequence[Scenario], DWAParams, Sequence[DWAConfig]], list[GlobalPlan]]
-    dwa_config: Callable[[], DWAConfig]
-    controller: Callable | None = None
-    replan: Callable | None = None
-    astar: Callable | None = None
-
-
-@dataclass(frozen=True)
-class ReplanRequest:
-    """One replanning query: plan from ``start_xy`` to the scenario's goal with ``blocked``
-    discs marked on its map."""
-
-    scenario: Scenario
-    config: DWAConfig  # the episode's DWA configuration (robot radius)
-    start_xy: np.ndarray  # shape=(2,), m: where the robot is
-    blocked: tuple  # ((x m, y m, radius m), ...): obstacle discs to mark
-
-
-_PIPELINES: dict[str, Pipeline] = {}
-#: The paper's comparison pipelines, registered by :mod:`jaxnav.baselines` when first asked for
-#: (importing it here would import the baselines with every simulation).
-_BASELINES = {"astar-apf": "A* + artificial potential field", "rrt-dwa": "RRT + DWA"}
-
-
-def register_pipeline(pipeline: Pipeline, *, replace: bool = False) -> None:
-    """Make ``pipeline`` available as ``simulate(..., planner=pipeline.name)``."""
-    if pipeline.name in _PIPELINES and not replace:
-        raise ConfigError(f"planner {pipeline.name!r} is already registered", field="planner")
-    _PIPELINES[pipeline.name] = pipeline
-
-
-def pipelines() -> list[str]:
-    """Registered planner names (the paper's baselines included)."""
-    import jaxnav.baselines  # noqa: F401  (registers the paper's comparison pipelines)
-    return sorted(_PIPELINES)
-
-
-def get_pipeline(name: str) -> Pipeline:
-    if name not in _PIPELINES and name in _BASELINES:
-        import jaxnav.baselines  # noqa: F401  (registers the paper's comparison pipelines)
-    if name in _PIPELINES:
-        return _PIPELINES[name]
-    raise ConfigError(f"unknown planner {name!r}; available: {', '.join(pipelines())}",
-                      field="planner")
-
-
 # ------------------------------------------------------------------------------ A* pipelines
-def planning_grid(grid, clearance_m: float | None, keep_free=()) :
-    """``grid`` with every cell blocked whose centre lies within ``clearance_m`` of a blocked
-    square (the robot's configuration space for a disc of that radius); None = ``grid`` itself.
-
-    ``keep_free``: world points (start, goal) whose surroundings stay free: cells within
-    ``clearance_m + res`` of the point whose centre is at least as clear as the point's own cell
-    (or clear enough anyway), so that a robot that starts closer to a wall than ``clearance_m``
-    can still leave it.
-    """
-    from jaxnav.grid import Grid
-    if clearance_m is None:
-        return grid
-    df = grid.distance_field
-    occ = grid.occupancy | (df < clearance_m)
-    if keep_free:
-        h, w = occ.shape
-        ys, xs = np.mgrid[0:h, 0:w]
-        centres_x = (xs + 0.5) * grid.resolution
-        centres_y = (ys + 0.5) * grid.resolution
-        for p in keep_free:
-            cx, cy = (int(c) for c in grid.world_to_cell(np.asarray(p, float)[:2]))
-            if not (0 <= cx < w and 0 <= cy < h) or grid.occupancy[cy, cx]:
-                continue
-            near = np.hypot(centres_x - p[0], centres_y - p[1]) <= clearance_m + grid.resolution
-            own = min(df[cy, cx], clearance_m)
-            occ = occ & ~(near & (df >= own - 1e-9) & ~grid.occupancy)
-            occ[cy, cx] = False
-    return Grid(occ, grid.resolution, meta=grid.meta)
-
-
-def with_discs(grid, discs):
-    """``grid`` with the cells whose squares overlap any disc ``(x, y, r)`` (m) blocked."""
-    if not discs:
-        return grid
-    occ = grid.occupancy.copy()
-    h, w = occ.shape
-    res = grid.resolution
-    ys, xs = np.mgrid[0:h, 0:w]
-    for (ox, oy, r) in discs:
-        dx = np.maximum(np.maximum(xs * res - ox, ox - (xs + 1) * res), 0.0)
-        dy = np.maximum(np.maximum(ys * res - oy, oy - (ys + 1) * res), 0.0)
-        occ |= dx * dx + dy * dy < r * r
-    return grid.with_occupancy(occ)
-
-
-def plan_margins(params: DWAParams, config: DWAConfig) -> tuple:
-    """Configuration-space margins beyond the robot radius to try, in order (None = the raw
-    map): the soft margin D, the hard margin, none."""
-    d = float(params.safety_distance)
-    hard = float(config.hard_margin)
-    return tuple(dict.fromkeys([max(d, hard), hard, 0.0])) + (None,)
-
-
-def plan_routes(grids, starts_xy, goals_xy, astar_config, robot_radii, margins_list):
-    """A* for every query in the robot's configuration space, falling back along the margins
-    (:func:`plan_margins`) until a path is found; queries go through ``plan_many`` together
-    (parallel over CPU cores), one round per margin.
-
-    Returns ``(results, margins)``: the ``PlanResult`` per query (the last tried when none was
-    found) and the margin (m, or None) that gave it.
-    """
-    from jaxnav.astar import plan_many
-    n = len(grids)
-    results = [None] * n
-    used = [None] * n
-    todo = list(range(n))
-    level = 0
-    cache: dict = {}
-    while todo:
-        ask, cells_s, cells_g, pgrids = [], [], [], []
-        for i in todo:
-            margins = margins_list[i]
-            if level >= len(margins):
-                continue
-            m = margins[level]
-            clear = None if m is None else float(robot_radii[i]) + m
-            key = (id(grids[i]), clear, tuple(np.round(starts_xy[i][:2], 6)),
-                   tuple(np.round(goals_xy[i][:2], 6)))
-            if key not in cache:
-                cache[key] = planning_grid(grids[i], clear, (starts_xy[i], goals_xy[i]))
-            g = cache[key]
-            sc = tuple(int(c) for c in g.world_to_cell(np.asarray(starts_xy[i][:2], float)))
-            gc = tuple(int(c) for c in g.world_to_cell(np.asarray(goals_xy[i][:2], float)))
-            if not (g.is_free(sc) and g.is_free(gc)):
-                continue
-            ask.append(i)
-            cells_s.append(sc)
-            cells_g.append(gc)
-            pgrids.append(g)
-        if ask:
-            got = plan_many(pgrids, cells_s, cells_g, astar_config)
-            for i, res in zip(ask, got):
-                results[i] = res
-                used[i] = margins_list[i][level]
-        todo = [i for i in todo if (results[i] is None or not results[i].found)
-                and level + 1 < len(margins_list[i])]
-        level += 1
-    return results, used
-
-
-class _NotFound:
-    found = False
-    cells = key_nodes = np.zeros((0, 2))
-    length = raw_length = float("inf")
-    turns = expanded = 0
-    turn_angle_deg = 0.0
-    min_clearance = float("nan")
-    plan_time_s = 0.0
-
-
-def _astar_plans(scenarios, astar_config, params, configs) -> list[GlobalPlan]:
-    """A* for every scenario from its start to its goal in the robot's configuration space."""
-    t0 = time.perf_counter()
-    results, used = plan_routes([s.grid for s in scenarios], [s.start for s in scenarios],
-                                [s.goal for s in scenarios], astar_config,
-                                [c.robot_radius for c in configs],
-                                [plan_margins(params, c) for c in configs])
-    wall = (time.perf_counter() - t0) / max(1, len(scenarios))
-    out = []
-    for s, res, m in zip(scenarios, results, used):
-        plan = _global_plan(s.grid, res if res is not None else _NotFound(), wall)
-        # D (a float32 parameter) as written; the hard margin is a plain float already
-        d = m is not None and m == float(params.safety_distance)
-        plan.metrics["plan_margin"] = decimal_float32(m) if d else m
-        out.append(plan)
-    return out
-
-
-def _global_plan(grid, res, wall) -> GlobalPlan:
-    found = bool(res.found)
-    cells = np.asarray(res.cells if found else np.zeros((0, 2)), np.int64).reshape(-1, 2)
-    path = grid.cell_to_world(cells) if len(cells) else np.zeros((0, 2))
-    key_nodes = np.asarray(res.key_nodes if found else np.zeros((0, 2)),
-                           np.float64).reshape(-1, 2)
-    metrics = {"plan_found": found}
-    for name in ("length", "turns", "turn_angle_deg", "expanded", "min_clearance"):
-        v = getattr(res, name, None)
-        if v is None or not np.isfinite(v):
-            metrics[f"plan_{name}"] = None
-        else:
-            metrics[f"plan_{name}"] = int(v) if name in ("turns", "expanded") else float(v)
-    if found:
-        # Clearance on the real map (the search ran on the configuration-space one).
-        from jaxnav.geometry import polyline_clearance_kernel
-        metrics["plan_min_clearance"] = float(polyline_clearance_kernel(
-            grid.occupancy, float(grid.resolution), np.ascontiguousarray(key_nodes, np.float64)))
-    t = getattr(res, "plan_time_s", None)
-    return GlobalPlan(found, path, key_nodes, float(t if t is not None else wall), metrics)
-
-
-def improved_safety_distance(grid, robot_radius: float) -> float:
-    """D (m) for improved A* smoothing on the raw map: robot radius + half a cell (> res/2 as
-    eq. 9 needs). (The pipelines plan in configuration space and use A*'s default there.)"""
-    return float(robot_radius) + 0.5 * grid.resolution
-
-
-def _improved_astar():
-    from jaxnav.astar import AStarConfig
-    return AStarConfig.improved()
-
-
-def _traditional_astar():
-    from jaxnav.astar import AStarConfig
-    return AStarConfig.traditional()
-
-
-def _plan_improved(scenarios, params, configs):
-    return _astar_plans(scenarios, _improved_astar(), params, configs)
-
-
-def _plan_traditional(scenarios, params, configs):
-    return _astar_plans(scenarios, _traditional_astar(), params, configs)
-
-
-def _replan_improved(requests, params):
-    """Improved A* from each request's robot position with its discs marked."""
-    from jaxnav.astar import AStarConfig
-    grids = [with_discs(r.scenario.grid, r.blocked) for r in requests]
-    results, _ = plan_routes(grids, [r.start_xy for r in requests],
-                             [r.scenario.goal for r in requests], AStarConfig.improved(),
-                             [r.config.robot_radius for r in requests],
-                             [plan_margins(params, r.config) for r in requests])
-    return [np.asarray(res.key_nodes, np.float64) if res is not None and res.found else None
-            for res in results]
-
-
-register_pipeline(Pipeline("improved", _plan_improved, DWAConfig.improved,
-                           replan=_replan_improved, astar=_improved_astar))
-register_pipeline(Pipeline("traditional", _plan_traditional, DWAConfig.traditional,
-                           astar=_traditional_astar))
-
-
 # ------------------------------------------------------------------------------ replanning
 class _Replanner:
     """The ``between_blocks`` hook of :func:`jaxnav.sim.episode.run_blocks` for one chunk."""
@@ -356,7 +75,7 @@ class _Replanner:
         self.failures = np.zeros(len(scenarios), np.int64)
 
     def __call__(self, carry, t):
-        from jaxnav.sim.episode import _route_suffix, route_nodes
+        from jaxnav.sim.episode import route_nodes, route_suffix
         tr = self.batch.tracks
         p0 = np.asarray(tr.p0, np.float64)
         radius = np.asarray(tr.radius, np.float64)
@@ -412,7 +131,7 @@ class _Replanner:
             origin[e] = xy[e]
             key_index[e] = 0
             replans[e] += 1
-            suffix = np.asarray(_route_suffix(nodes.astype(np.float32), np.int32(len(route))))
+            suffix = np.asarray(route_suffix(nodes.astype(np.float32), np.int32(len(route))))
             best[e] = np.hypot(*(xy[e] - route[0])) + suffix[0]
             last_t[e] = t
         f32 = np.float32
@@ -511,7 +230,7 @@ def global_plans(scenarios: Sequence[Scenario], planner: str = "improved", param
     if pipe.astar is None:
         raise ConfigError(f"planner {planner!r} does not plan with A*: no astar_config",
                           field="astar_config")
-    return _astar_plans(scenarios, astar_config, p, list(configs))
+    return astar_plans(scenarios, astar_config, p, list(configs))
 
 
 def sim_options(planner: str = "improved", options: SimOptions | None = None) -> SimOptions:
@@ -581,7 +300,7 @@ def run_planned(scenarios: Sequence[Scenario], key_nodes_list, params, config: D
         chunk = scenarios[lo:lo + size]
         batch = batch_scenarios(chunk, kns[lo:lo + size], config, shapes=shapes)
         if replanning and any(has_static(s) for s in chunk):
-            padded = _pad_chunk(batch, size)
+            padded = pad_chunk(batch, size)
             hook = _Replanner(pipe, p, config, chunk + [chunk[-1]] * (size - len(chunk)),
                               padded, real=len(chunk))
             out = run_blocks(p, config, padded, max_steps, options=block_opts,
@@ -598,7 +317,7 @@ def run_planned(scenarios: Sequence[Scenario], key_nodes_list, params, config: D
 
 
 def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str | os.PathLike,
-             planner: str = "improved", params=None, *, config: DWAConfig | None = None,
+             planner: str | Pipeline = "improved", params=None, *, config: DWAConfig | None = None,
              keep_trajectory: bool = True, chunk_size: int = 256,
              options: SimOptions | None = None, replan: bool = True) -> list[dict]:
     """Plan and simulate scenarios; one result dict per scenario, in order.
@@ -608,7 +327,9 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
 
     Args:
         scenarios: Scenario objects and/or paths of ``jaxnav-scenario/1`` files (or one of them).
-        planner: a registered pipeline name (``"improved"``, ``"traditional"``).
+        planner: a registered pipeline name (``"improved"``, ``"traditional"``,
+            ``"astar-apf"``, ``"rrt-dwa"``; :func:`jaxnav.pipelines.pipelines`) or a
+            :class:`~jaxnav.pipelines.Pipeline`.
         params: ``DWAParams``, a dict of overrides of the defaults, or None.
         config: base DWA configuration (default: the pipeline's); each scenario's ``robot``
             overrides (radius, limits) are applied on top.
@@ -638,9 +359,10 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
     if not scenarios:
         return []
     pipe = get_pipeline(planner)
+    planner = pipe.name  # the results' name; the object itself runs
     p = as_params(params)
     configs = episode_configs(scenarios, config if config is not None else pipe.dwa_config())
-    plans = global_plans(scenarios, planner, p, configs=configs)
+    plans = global_plans(scenarios, pipe, p, configs=configs)
     results: list[dict | None] = [None] * len(scenarios)
     groups: dict[DWAConfig, list[int]] = {}
     for i, (s, pl) in enumerate(zip(scenarios, plans)):
@@ -653,7 +375,7 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
         t0 = time.perf_counter()
         out, failures = run_planned([scenarios[i] for i in idx], [plans[i].key_nodes
                                                                   for i in idx],
-                                    p, cfg, planner, options=options,
+                                    p, cfg, pipe, options=options,
                                     keep_trajectory=keep_trajectory, chunk_size=chunk_size,
                                     replan=replan)
         share = (time.perf_counter() - t0) / len(idx)

@@ -69,12 +69,8 @@ import numpy as np
 
 from jaxnav.dwa.types import DWAConfig, DWAParams, RobotState, StaticWorld
 from jaxnav.errors import ConfigError
-from jaxnav.sim.clearance import (
-    exact_static_distance,
-    obstacle_gaps,
-    row_blocked_neighbours,
-    swept_obstacle_gaps,
-)
+from jaxnav.sim.clearance import exact_static_distance, row_blocked_neighbours
+from jaxnav.sim.obstacle_clearance import obstacle_gaps, swept_obstacle_gaps
 from jaxnav.sim.obstacles import (
     AgentState,
     ObstacleTracks,
@@ -408,7 +404,7 @@ def _norm(d):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, d2, 1.0)), 0.0)
 
 
-def _route_suffix(nodes, n):
+def route_suffix(nodes, n):
     """Remaining route length from each node to the last real one, ``(M,)`` m."""
     m = nodes.shape[0]
     seg = _norm(nodes[1:] - nodes[:-1])
@@ -774,7 +770,7 @@ def init_carry(params: DWAParams, config: DWAConfig, episode: EpisodeBatch) -> S
                        jnp.where(at_goal, GOAL, RUNNING)).astype(jnp.int32)
     nodes = jnp.asarray(episode.key_nodes, jnp.float32)
     n = jnp.asarray(episode.n_key_nodes, jnp.int32)
-    suffix = _route_suffix(nodes, n)
+    suffix = route_suffix(nodes, n)
     remaining = _norm(xy - nodes[0]) + suffix[0]
     f0 = jnp.float32(0.0)
     return SimCarry(k=jnp.int32(0), robot=RobotState(start, jnp.zeros(2, jnp.float32)),
@@ -870,7 +866,7 @@ def sim_step(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, carry:
     timeout = k1 >= episode.step_limit
     reason = jnp.where(collided, COLLISION,
                        jnp.where(reached, GOAL, jnp.where(timeout, TIMEOUT, RUNNING)))
-    suffix = _route_suffix(nodes, n)
+    suffix = route_suffix(nodes, n)
     remaining = _norm(new_xy - nodes[i]) + suffix[i]
     progressed = remaining < carry.best_remaining - options.stuck_progress_m
     last_t = jnp.where(progressed, t1, carry.last_progress_t)
@@ -1090,7 +1086,7 @@ def run_blocks(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_st
     return out._replace(trajectory=rows, trajectory_valid=valid, obstacle_rows=orows)
 
 
-def _pad_chunk(chunk: EpisodeBatch, size: int) -> EpisodeBatch:
+def pad_chunk(chunk: EpisodeBatch, size: int) -> EpisodeBatch:
     n = chunk.start.shape[0]
     if n == size:
         return chunk
@@ -1117,7 +1113,7 @@ def run_chunked(params: DWAParams, config: DWAConfig, batch: EpisodeBatch, max_s
     for lo in range(0, e, size):
         idx = np.arange(lo, min(lo + size, e))
         chunk = batch.take(idx)
-        out = fn(params, config, _pad_chunk(chunk, size), max_steps=max_steps, options=options,
+        out = fn(params, config, pad_chunk(chunk, size), max_steps=max_steps, options=options,
                  keep_trajectory=keep_trajectory)
         keep = np.arange(len(idx))
         outs.append(jax.tree.map(lambda x, keep=keep: np.take(np.asarray(x), keep, axis=axis),

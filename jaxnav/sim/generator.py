@@ -9,7 +9,7 @@ that design on seeded random maps:
 - start and goal: free cells whose centres keep ``robot_radius + clearance_margin`` from every
   blocked square (the soft margin by default, so the robot can stand there comfortably),
   connected for that disc, at least ``min_distance_m`` apart; the route is the one the
-  ``"improved"`` pipeline plans (:func:`jaxnav.sim.api.plan_routes`, configuration space);
+  ``"improved"`` pipeline plans (:func:`jaxnav.pipelines.plan_routes`, configuration space);
 - for each moving obstacle, a meeting point on the route at arc length ``s`` (stratified over
   25-85 % of it, so that several obstacles do not all meet the robot at once), the time ``t*`` the
   robot would get there at a nominal speed ``u`` (drawn in ``nominal_speed``, acceleration ramp
@@ -50,41 +50,32 @@ dispatches on ``kind``.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-from jaxnav.errors import ConfigError, PlanningError
+from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
+from jaxnav.sim.robot_route import (
+    arrival_time,
+    count_pair_option,
+    cumulative_length,
+    pair_option,
+    point_at,
+    points_at,
+    progress_at,
+    start_goal_route,
+)
 from jaxnav.sim.scenario import DEFAULT_ROBOT_RADIUS, ObstacleSpec, Scenario, save_scenario
+from jaxnav.sim.traffic import traffic_scenarios
 
 KINDS = ("warehouse", "uniform")
 MOTIONS = ("crossing", "head_on", "weaving")
 #: Robot speed used to bound where it can be when an obstacle appears (m/s; DWAConfig().v_max).
 _V_FAST = 1.0
 
-
-def _pair(v, name, positive=True):
-    try:
-        lo, hi = (float(v[0]), float(v[1]))
-    except (TypeError, ValueError, IndexError):
-        raise ConfigError(f"must be a (low, high) pair, got {v!r}", field=name) from None
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or (positive and lo <= 0):
-        raise ConfigError(f"must be finite with 0 < low <= high, got {v!r}", field=name)
-    return lo, hi
-
-
-def _count_pair(v, name):
-    try:
-        lo, hi = (int(v[0]), int(v[1]))
-    except (TypeError, ValueError, IndexError):
-        raise ConfigError(f"must be a (low, high) pair of counts, got {v!r}", field=name) from None
-    if lo < 0 or lo > hi:
-        raise ConfigError(f"must be 0 <= low <= high, got {v!r}", field=name)
-    return lo, hi
 
 
 def _make_map(kind, seed_seq, params) -> Grid:
@@ -94,56 +85,6 @@ def _make_map(kind, seed_seq, params) -> Grid:
     p = {"width": 20, "height": 20, "density": 0.2, "resolution": 1.0, **params}
     return maps.uniform(p.pop("width"), p.pop("height"), p.pop("density"), seed_seq, **p)
 
-
-def _route(start_xy, key_nodes, goal_xy) -> np.ndarray:
-    pts = [np.asarray(start_xy, float)]
-    for k in np.asarray(key_nodes, float).reshape(-1, 2):
-        if np.hypot(*(k - pts[-1])) > 1e-9:
-            pts.append(k)
-    if np.hypot(*(np.asarray(goal_xy) - pts[-1])) > 1e-9:
-        pts.append(np.asarray(goal_xy, float))
-    return np.array(pts)
-
-
-def _cumulative(route):
-    seg = np.diff(route, axis=0)
-    return np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-
-
-def _points_at(route, ss):
-    """Points ``(K, 2)``, unit tangents ``(K, 2)`` and the remaining lengths of their segments
-    ``(K,)`` at the arc lengths ``ss`` ``(K,)`` along ``route``."""
-    seg = np.diff(route, axis=0)
-    lens = np.hypot(seg[:, 0], seg[:, 1])
-    cum = np.concatenate([[0.0], np.cumsum(lens)])
-    ss = np.asarray(ss, dtype=float)
-    j = np.clip(np.searchsorted(cum, ss, side="right") - 1, 0, len(lens) - 1)
-    scale = np.maximum(lens[j], 1e-12)
-    u = (ss - cum[j]) / scale
-    return route[j] + u[:, None] * seg[j], seg[j] / scale[:, None], cum[j + 1] - ss
-
-
-def _point_at(route, s):
-    """Point, unit tangent and the remaining length of the segment at arc length ``s``."""
-    points, tangents, remaining = _points_at(route, [s])
-    return points[0], tangents[0], float(remaining[0])
-
-
-def _arrival_time(s, u, a_max):
-    """Time to cover arc length ``s`` from rest: ramp at ``a_max`` to ``u``, then cruise."""
-    s = max(float(s), 0.0)
-    ramp = u / a_max
-    if s <= 0.5 * u * ramp:
-        return math.sqrt(2 * s / a_max)
-    return ramp + (s - 0.5 * u * ramp) / u
-
-
-def _progress(t, u, a_max):
-    """Arc length covered in time ``t`` from rest (inverse of :func:`_arrival_time`)."""
-    ramp = u / a_max
-    if t <= ramp:
-        return 0.5 * a_max * t * t
-    return 0.5 * u * ramp + u * (t - ramp)
 
 
 def _free_runs(grid, points, directions, limit):
@@ -161,7 +102,7 @@ def _free_runs(grid, points, directions, limit):
 
 def _lateral_room(grid, route, s_lo, s_hi, side_dir_sign):
     """Least free room (m) sideways of the route, on one side, over arc lengths [s_lo, s_hi]."""
-    points, tangents, _ = _points_at(route, np.linspace(s_lo, s_hi, 7))
+    points, tangents, _ = points_at(route, np.linspace(s_lo, s_hi, 7))
     perps = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1) * side_dir_sign
     return float(np.min(_free_runs(grid, points, perps, 3.0)))
 
@@ -169,13 +110,13 @@ def _lateral_room(grid, route, s_lo, s_hi, side_dir_sign):
 def _far_enough(spec, t_appear, route, cum, u, a_max, clearance):
     """At ``t_appear`` the obstacle keeps ``clearance`` from every route point the robot can
     plausibly be at (between half the nominal progress and the full-speed progress)."""
-    s_lo = 0.5 * _progress(t_appear, u, a_max)
+    s_lo = 0.5 * progress_at(t_appear, u, a_max)
     # Full speed, plus slack: the robot cuts corners of the route (its arc length grows faster
     # than the distance it drives).
-    s_hi = 1.25 * _progress(t_appear, _V_FAST, a_max) + 2.0
+    s_hi = 1.25 * progress_at(t_appear, _V_FAST, a_max) + 2.0
     ss = np.linspace(s_lo, min(s_hi, cum[-1]), 25)
     p = spec.position_at(t_appear)
-    pts = _points_at(route, ss)[0]
+    pts = points_at(route, ss)[0]
     return float(np.min(np.hypot(*(pts - p).T))) >= clearance
 
 
@@ -190,15 +131,15 @@ def _place_appearance(spec, t_meet, visible, route, cum, u, a_max, clearance):
 
 def _moving_obstacles(rng, grid, route, n, speed, radius, nominal_u, robot_radius, a_max,
                       appear_clearance, pass_margin, wall_margin):
-    cum = _cumulative(route)
+    cum = cumulative_length(route)
     length = float(cum[-1])
     u = nominal_u
     edges = np.linspace(0.25, 0.85, n + 1)
     out = []
     for j in range(n):
         s = length * rng.uniform(edges[j], edges[j + 1])
-        point, tangent, ahead = _point_at(route, s)
-        t_meet = _arrival_time(s, u, a_max)
+        point, tangent, ahead = point_at(route, s)
+        t_meet = arrival_time(s, u, a_max)
         sp = rng.uniform(*speed)
         r = rng.uniform(*radius)
         motion = MOTIONS[int(rng.integers(len(MOTIONS)))]
@@ -256,21 +197,21 @@ def _moving_obstacles(rng, grid, route, n, speed, radius, nominal_u, robot_radiu
 
 def _appearing_obstacles(rng, grid, route, n, radius, nominal_u, robot_radius, a_max,
                          appear_clearance, start_xy, goal_xy, reroute):
-    cum = _cumulative(route)
+    cum = cumulative_length(route)
     length = float(cum[-1])
     out = []
     edges = np.linspace(0.35, 0.75, n + 1)
     for j in range(n):
         for _ in range(12):
             s = length * rng.uniform(edges[j], edges[j + 1])
-            p, _, _ = _point_at(route, s)
+            p, _, _ = point_at(route, s)
             r = round(float(rng.uniform(*radius)), 3)
             gap = r + robot_radius + appear_clearance
             if (math.dist(p, start_xy) < gap + 1.0 or math.dist(p, goal_xy) < gap + 1.0):
                 continue
             d = rng.uniform(3.0, 6.0)
-            t_nominal = _arrival_time(s - d, nominal_u, a_max)
-            t_fast = _arrival_time(s - gap, _V_FAST, a_max)
+            t_nominal = arrival_time(s - d, nominal_u, a_max)
+            t_fast = arrival_time(s - gap, _V_FAST, a_max)
             t = max(0.0, round(min(t_nominal, t_fast), 1))
             disc = (float(p[0]), float(p[1]), r)
             if not reroute(disc):
@@ -281,66 +222,6 @@ def _appearing_obstacles(rng, grid, route, n, radius, nominal_u, robot_radius, a
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def _plan_margins(robot_radius: float) -> tuple:
-    """The improved pipeline's configuration-space margins (default parameters) for a robot."""
-    from jaxnav.dwa.types import DWAConfig, DWAParams
-    from jaxnav.sim.api import plan_margins
-    return plan_margins(DWAParams.default(), DWAConfig.improved(robot_radius=robot_radius))
-
-
-def planned_route(grid: Grid, start_xy, goal_xy, robot_radius: float = DEFAULT_ROBOT_RADIUS):
-    """The ``"improved"`` pipeline's global route ``(M, 2)`` (m: start, key nodes, goal) with
-    the default parameters (:func:`jaxnav.sim.api.plan_routes`), or None when none is found."""
-    from jaxnav.astar import AStarConfig
-    from jaxnav.sim.api import plan_routes
-    (result,), _ = plan_routes([grid], [start_xy], [goal_xy], AStarConfig.improved(),
-                               [robot_radius], [_plan_margins(float(robot_radius))])
-    if result is None or not result.found:
-        return None
-    return _route(start_xy, result.key_nodes, goal_xy)
-
-
-def start_goal_route(grid: Grid, rng: np.random.Generator, *,
-                     robot_radius: float = DEFAULT_ROBOT_RADIUS, clearance_margin: float = 0.3,
-                     min_distance_m: float | None = None, max_tries: int = 20,
-                     what: str = "the map"):
-    """A far-apart start and goal on ``grid`` and the robot's route between them.
-
-    Start and goal are free cells whose centres keep ``robot_radius + clearance_margin`` from
-    every blocked square, connected for that disc, at least ``min_distance_m`` apart (default
-    0.6 x the map's shorter side, lowered by 0.8 x when the free component is too small); the
-    route is the ``"improved"`` pipeline's global plan (:func:`jaxnav.sim.api.plan_routes`).
-
-    Returns:
-        ``(start_xy (2,), goal_xy (2,), route (M, 2), theta)``: metres, the route from start
-        through the key nodes to the goal, and the heading (rad) of its first segment.
-
-    Raises:
-        PlanningError: no start/goal pair with a route in ``max_tries`` draws (``what`` names
-            the map in the message).
-    """
-    from jaxnav.maps import random_start_goal
-    # The robot disc's free space: cell centres at least radius + margin from any square.
-    roomy = Grid(grid.distance_field < robot_radius + clearance_margin, grid.resolution)
-    dist = min_distance_m if min_distance_m is not None else 0.6 * min(grid.size_m)
-    for _ in range(max_tries):
-        try:
-            s_cell, g_cell = random_start_goal(roomy, rng, dist)
-        except PlanningError:
-            dist *= 0.8  # the free component is smaller than asked; settle for less
-            continue
-        start_xy = grid.cell_to_world(s_cell)
-        goal_xy = grid.cell_to_world(g_cell)
-        route = planned_route(grid, start_xy, goal_xy, robot_radius)
-        if route is not None:
-            break
-    else:
-        raise PlanningError(f"no connected start/goal found on {what} in {max_tries} tries",
-                            field="seed")
-    first = route[1] - route[0] if len(route) > 1 else np.array([1.0, 0.0])
-    return start_xy, goal_xy, route, float(math.atan2(first[1], first[0]))
-
 
 def generate_scenarios(kind: str, count: int, seed: int, **options):
     """``count`` reproducible scenarios of one family: ``kind`` ``"warehouse"`` or
@@ -349,7 +230,6 @@ def generate_scenarios(kind: str, count: int, seed: int, **options):
     (``route`` agents on warehouse maps, :func:`jaxnav.sim.traffic.traffic_scenarios`).
     Scenario ``i`` depends only on ``(seed, i)`` and the options."""
     if kind == "traffic":
-        from jaxnav.sim.traffic import traffic_scenarios
         return traffic_scenarios(count, seed, **options)
     return moving_obstacle_scenarios(kind, count, seed, **options)
 
@@ -394,17 +274,17 @@ def moving_obstacle_scenarios(kind: str, count: int, seed: int, *, n_obstacles=(
     """
     from jaxnav.astar import AStarConfig
     from jaxnav.dwa.types import DWAConfig, DWAParams
-    from jaxnav.sim.api import plan_margins, plan_routes, with_discs
+    from jaxnav.pipelines import plan_margins, plan_routes, with_discs
     if kind not in KINDS:
         raise ConfigError(f"unknown kind {kind!r}; scenarios are generated for "
                           f"{', '.join(KINDS + ('traffic',))}", field="kind")
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise ConfigError(f"must be a non-negative integer, got {count!r}", field="count")
-    lo, hi = _count_pair(n_obstacles, "n_obstacles")
-    a_lo, a_hi = _count_pair(appearing, "appearing")
-    speed, radius = _pair(speed, "speed"), _pair(radius, "radius")
-    appearing_radius = _pair(appearing_radius, "appearing_radius")
-    nominal = _pair(nominal_speed, "nominal_speed")
+    lo, hi = count_pair_option(n_obstacles, "n_obstacles")
+    a_lo, a_hi = count_pair_option(appearing, "appearing")
+    speed, radius = pair_option(speed, "speed"), pair_option(radius, "radius")
+    appearing_radius = pair_option(appearing_radius, "appearing_radius")
+    nominal = pair_option(nominal_speed, "nominal_speed")
     for name, val in (("clearance_margin", clearance_margin),
                       ("appear_clearance", appear_clearance), ("pass_margin", pass_margin),
                       ("wall_margin", wall_margin)):

@@ -27,14 +27,14 @@ from jaxnav.dwa.types import DWAConfig
 from jaxnav.errors import ConfigError, PlanningError
 from jaxnav.geometry import segment_obstacle_distance
 from jaxnav.grid import Grid
-from jaxnav.sim.generator import (
-    _arrival_time,
-    _count_pair,
-    _cumulative,
-    _pair,
-    _points_at,
-    _progress,
+from jaxnav.sim.robot_route import (
+    arrival_time,
+    count_pair_option,
+    cumulative_length,
+    pair_option,
     planned_route,
+    points_at,
+    progress_at,
     start_goal_route,
 )
 from jaxnav.sim.scenario import (
@@ -225,11 +225,11 @@ def _robot_positions(route, cum, u, a_max, taus) -> np.ndarray:
     """Plausible robot positions ``(K, 5, 2)`` at the times ``taus`` ``(K,)``: on the route at
     the nominal progress ``s`` and ``s +- delta/2, s +- delta`` with ``delta = 0.5 m + 0.05 s``
     (clipped to the route)."""
-    s_nom = np.array([_progress(max(t, 0.0), u, a_max) for t in np.atleast_1d(taus)])
+    s_nom = np.array([progress_at(max(t, 0.0), u, a_max) for t in np.atleast_1d(taus)])
     delta = 0.5 + 0.05 * s_nom
     ss = s_nom[:, None] + delta[:, None] * np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
     ss = np.clip(ss, 0.0, cum[-1])
-    return _points_at(route, ss.ravel())[0].reshape(len(s_nom), 5, 2)
+    return points_at(route, ss.ravel())[0].reshape(len(s_nom), 5, 2)
 
 
 def _hidden_from_route(grid: Grid, route, u: float, a_max: float, targets, taus) -> np.ndarray:
@@ -240,7 +240,7 @@ def _hidden_from_route(grid: Grid, route, u: float, a_max: float, targets, taus)
     targets = np.asarray(targets, float).reshape(-1, 2)
     if len(targets) == 0:
         return np.zeros(0, bool)
-    cum = _cumulative(route)
+    cum = cumulative_length(route)
     pos = _robot_positions(route, cum, u, a_max, taus)
     a = np.repeat(targets, 5, axis=0)
     blocked = _blocked(grid.occupancy, float(grid.resolution), a, pos.reshape(-1, 2))
@@ -504,7 +504,7 @@ def route_witness(scenario: Scenario, route, *, margin: float = 0.1,
     route = np.asarray(route, float).reshape(-1, 2)
     rr, v_max, a_max, omega_max = _robot_limits(scenario)
     tol = GOAL_TOLERANCE if scenario.goal_tolerance is None else float(scenario.goal_tolerance)
-    cum = _cumulative(route)
+    cum = cumulative_length(route)
     goal_s = float(cum[-1]) - tol
     if goal_s <= 0:
         return 0.0
@@ -529,8 +529,8 @@ def _static_checks(scenario: Scenario, route, margin: float) -> bool:
     start = np.asarray(scenario.start[:2])
     goal = np.asarray(scenario.goal)
     tol = GOAL_TOLERANCE if scenario.goal_tolerance is None else float(scenario.goal_tolerance)
-    length = float(_cumulative(np.asarray(route, float))[-1])
-    t_early = _arrival_time(max(length - tol, 0.0), v_max, a_max)
+    length = float(cumulative_length(np.asarray(route, float))[-1])
+    t_early = arrival_time(max(length - tol, 0.0), v_max, a_max)
     for o in scenario.obstacles:
         if o.kind != "route":
             continue
@@ -619,9 +619,9 @@ class _Core(NamedTuple):
 
 
 def _make_setup(grid, route, start, rr, lat) -> _Setup:
-    cum = _cumulative(route)
+    cum = cumulative_length(route)
     s = np.arange(0.0, cum[-1] + 1e-9, 0.25)
-    p, t, _ = _points_at(route, s)
+    p, t, _ = points_at(route, s)
     seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(route) - 2)
     n = np.stack([-t[:, 1], t[:, 0]], axis=1)
     return _Setup(grid, route, cum, np.asarray(start, float), rr, lat,
@@ -888,7 +888,7 @@ def _place(setup: _Setup, rng, opts: _Options, agent: dict, encounter: str, wind
         return None
     dist_in, pred_in, dist_out, pred_out = walked
     s_meet = float(setup.s[np.argmin(np.hypot(*(setup.p - core.meet).T))])
-    t_meet = _arrival_time(s_meet, u, a_max)
+    t_meet = arrival_time(s_meet, u, a_max)
     # Suffix: onwards from the core's end, away from it.
     fwd_out = (lat.xy - core.points[-1]) @ core.direction > 0
     ends = np.flatnonzero(np.isfinite(dist_out) & fwd_out & (dist_out >= 1.5) & (dist_out <= 8))
@@ -1113,18 +1113,18 @@ def traffic_scenarios(count: int, seed: int, *, n_agents=(1, 8), person_share: f
                               f"{', '.join(sorted(set(mine) | known))})", field=k)
     v_max = _number(v_max, "v_max")
     opts = _Options(
-        n_agents=_count_pair(n_agents, "n_agents"),
+        n_agents=count_pair_option(n_agents, "n_agents"),
         person_share=_fraction(person_share, "person_share"),
-        radius={"person": _pair(person_radius, "person_radius"),
-                "vehicle": _pair(vehicle_radius, "vehicle_radius")},
-        speed={"person": _pair(person_speed, "person_speed"),
-               "vehicle": _pair(vehicle_speed, "vehicle_speed")},
+        radius={"person": pair_option(person_radius, "person_radius"),
+                "vehicle": pair_option(vehicle_radius, "vehicle_radius")},
+        speed={"person": pair_option(person_speed, "person_speed"),
+               "vehicle": pair_option(vehicle_speed, "vehicle_speed")},
         reactive={"person": _fraction(person_reactive, "person_reactive"),
                   "vehicle": _fraction(vehicle_reactive, "vehicle_reactive")},
-        yield_gap=_pair(yield_gap, "yield_gap", positive=False),
+        yield_gap=pair_option(yield_gap, "yield_gap", positive=False),
         encounters=_encounters(encounters),
-        nominal_speed=_pair(nominal_speed, "nominal_speed"),
-        lead_s=_pair(lead_s, "lead_s"),
+        nominal_speed=pair_option(nominal_speed, "nominal_speed"),
+        lead_s=pair_option(lead_s, "lead_s"),
         stay_share=_fraction(stay_share, "stay_share"),
         solve_margin=_number(solve_margin, "solve_margin", strict=False),
         agent_gap=_number(agent_gap, "agent_gap", strict=False, allow_none=True))

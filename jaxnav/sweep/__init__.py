@@ -16,7 +16,8 @@ from jaxnav.sweep.config import (
                                  load_sweep_config,
                                  parse_sweep_config,
 )
-from jaxnav.sweep.runner import SweepResult, run_sweep
+from jaxnav.sweep.manifest import SweepResult
+from jaxnav.sweep.runner import run_sweep
 from jaxnav.sweep.space import ChunkPlan, parameter_points
 from jaxnav.sweep.store import load_results
 

@@ -4,7 +4,7 @@
     res = run_comparison("sweeps/compare_methods.toml", "out/compare")
     print(res.markdown)
 
-    python -m jaxnav.sweep.compare sweeps/compare_methods.toml --out out/compare
+    jaxnav compare sweeps/compare_methods.toml --out out/compare
 
 Protocol. Every tuning method runs as an ordinary sweep (``jaxnav.sweep.run_sweep``) on the
 *training* scenarios (``[scenarios]``) and picks its best point as it always does (grid/random:
@@ -480,17 +480,5 @@ def _markdown(table, cfg, ref, wall, config_path, out) -> str:
     return "\n".join(lines) + "\n"
 
 
-# ------------------------------------------------------------------------------ CLI
-def main(argv=None) -> int:
-    """``python -m jaxnav.sweep.compare ...``: the same as ``jaxnav compare`` (one command-line
-    implementation, :mod:`jaxnav.cli`)."""
-    from jaxnav.cli import main as cli_main
-    return cli_main(["compare", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-
-
-__all__ = ["ComparisonResult", "baseline_params", "load_compare_config", "main", "mean_ci",
+__all__ = ["ComparisonResult", "baseline_params", "load_compare_config", "mean_ci",
            "run_comparison", "wilson"]

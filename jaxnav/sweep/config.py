@@ -66,7 +66,7 @@ PLANNERS = ("improved", "traditional")
 #: astar_safety_distance``): "safety_distance" = the point's DWAParams.safety_distance (so sweeping
 #: it re-plans), "robot" = exactly as ``jaxnav simulate`` plans (A*'s default D), or metres. In
 #: every mode the configuration-space margin of the global plan is the point's safety_distance,
-#: as in ``jaxnav simulate`` (jaxnav.sim.api.plan_margins), so each D value is planned once.
+#: as in ``jaxnav simulate`` (jaxnav.pipelines.plan_margins), so each D value is planned once.
 ASTAR_D_MODES = ("safety_distance", "robot")
 METHODS = ("grid", "random", "gradient")
 
@@ -473,7 +473,7 @@ def _check_gradient_space(v: _Validator, space, planner: str, astar_d) -> None:
             v.fail(f"empty range (lo = hi = {d.lo}): fix the value in [params] instead", key)
         if d.name == "safety_distance":
             # Global plans are made in the robot's configuration space with the margin
-            # safety_distance (jaxnav.sim.api.plan_margins, as jaxnav simulate plans; with
+            # safety_distance (jaxnav.pipelines.plan_margins, as jaxnav simulate plans; with
             # astar_safety_distance = "safety_distance" also the A* smoothing distance), so D
             # moves the global path by discrete jumps the soft episode cannot see: one D per
             # outer point, its paths planned once, alpha/delta/gamma tuned by gradient inside.
@@ -575,7 +575,7 @@ def _parse_scenarios(v: _Validator, t, base_dir: Path) -> ScenarioSpec:
 # The generators check ranges too (errors mapped to scenarios.options.NAME by
 # jaxnav.sweep.evaluate.load_scenarios); checking types here catches what they would let through
 # (a string is truthy, [1.5] is not a number) and fails before anything runs.
-_GENERATE_OPTIONS: dict[str, tuple] = {
+GENERATE_OPTIONS: dict[str, tuple] = {
     "n_obstacles": ("count_pair",), "appearing": ("count_pair",),
     "speed": ("pair", True, True), "radius": ("pair", True, True),
     "nominal_speed": ("pair", True, True), "appearing_radius": ("pair", True, True),
@@ -622,10 +622,10 @@ _MAP_OPTIONS: dict[str, dict[str, tuple]] = {
 
 def generator_options(generator: str) -> dict[str, tuple]:
     """The ``[scenarios.options]`` a ``warehouse``, ``uniform`` or ``traffic`` sweep may set,
-    with their types (see ``_GENERATE_OPTIONS``); traffic scenarios are on warehouse maps."""
+    with their types (see ``GENERATE_OPTIONS``); traffic scenarios are on warehouse maps."""
     if generator == "traffic":
         return {**_TRAFFIC_OPTIONS, **_MAP_OPTIONS["warehouse"]}
-    return {**_GENERATE_OPTIONS, **_MAP_OPTIONS[generator]}
+    return {**GENERATE_OPTIONS, **_MAP_OPTIONS[generator]}
 
 
 def check_generator_options(generator: str, options: dict, *, field: str = "option",

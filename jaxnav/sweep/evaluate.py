@@ -195,7 +195,7 @@ class PlanKey(NamedTuple):
     """What a sweep point's global plans depend on (one :class:`PlanSet` per distinct key).
 
     ``jaxnav simulate`` plans in the robot's configuration space with the margin
-    ``params.safety_distance`` (:func:`jaxnav.sim.api.plan_margins`) and the pipeline's own
+    ``params.safety_distance`` (:func:`jaxnav.pipelines.plan_margins`) and the pipeline's own
     A* configuration; ``[planner] astar_safety_distance`` may set the improved A*'s smoothing
     distance D instead (:data:`jaxnav.sweep.config.ASTAR_D_MODES`).
     """
@@ -307,7 +307,7 @@ def planned_episode_batch(cfg, safety_distance: float):
     scns = [data.scenarios[i] for i in ids]
     kns = [plans.key_nodes[i] for i in ids]
     m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-    shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
+    shapes = dict(data.shapes, key_nodes=pad_key_nodes(m))
     batch = batch_scenarios(scns, kns, data.configs[0], shapes=shapes)
     return jax.tree.map(jnp.asarray, batch), ids, prepared
 
@@ -516,7 +516,7 @@ DEFAULT_LANE_BLOCK_STEPS = 50
 REPLAN_CHUNK = 64
 
 
-def _pad_key_nodes(m: int) -> int:
+def pad_key_nodes(m: int) -> int:
     return int(-(-m // 8) * 8)
 
 
@@ -620,12 +620,8 @@ class SimEvaluator:
         import jax
 
         from jaxnav.dwa.types import DWAParams
-        from jaxnav.sim.api import (
-            get_pipeline,
-            has_static,
-            sim_options,
-            start_clearances,
-        )
+        from jaxnav.pipelines import get_pipeline
+        from jaxnav.sim.api import has_static, sim_options, start_clearances
         from jaxnav.sim.episode import REASONS, SimOptions, route_nodes
 
         data: SimData = prepared.data
@@ -673,7 +669,7 @@ class SimEvaluator:
                 res = self._run_replanning(config, cfg.planner, point, scns, kns)
             else:
                 m = max(len(route_nodes(k, s.grid, s.start, s.goal)) for k, s in zip(kns, scns))
-                shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
+                shapes = dict(data.shapes, key_nodes=pad_key_nodes(m))
                 p_all = {k: np.asarray(params[k], np.float64)[idx] for k in DWAParams._fields}
                 if self.lanes:
                     res = self._run_recycled(config, data.max_steps, options, scns, kns,

@@ -81,6 +81,7 @@ import numpy as np
 from jaxnav.errors import ConfigError
 from jaxnav.sweep import store
 from jaxnav.sweep.config import PARAM_NAMES, Dimension, SweepConfig
+from jaxnav.sweep.manifest import MANIFEST_FORMAT, SweepResult, run_versions, utc_now
 
 LOG = "gradient_log.parquet"
 #: What ``np.load`` of a damaged checkpoint raises (truncated, not a zip, wrong members).
@@ -457,7 +458,6 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
     """
 
     from jaxnav.sweep.evaluate import SimData, SimEvaluator
-    from jaxnav.sweep.runner import MANIFEST_FORMAT, SweepResult, _now, _versions
     from jaxnav.sweep.summary import best_point, summarise
 
     t0 = time.perf_counter()
@@ -500,16 +500,16 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
     store.remove_stale_temporaries(out)
     manifest = dict(old) if old is not None else {
         "format": MANIFEST_FORMAT, "config_hash": chash, "config": cfg.to_dict(),
-        "source": cfg.source, "started_at": _now(), "swept": list(cfg.swept),
+        "source": cfg.source, "started_at": utc_now(), "swept": list(cfg.swept),
         "gradient": {"tuned": list(reparam.names), "outer_points": outers,
                      "train_ids": train_all.tolist(), "holdout_ids": holdout.tolist()},
     }
-    manifest.update(_versions())
+    manifest.update(run_versions())
     manifest.update(backend="local", evaluator=evaluator.describe())
     if not complete:
         manifest.update(status="running", ended_at=None)
         if old is not None:
-            manifest["resumed_at"] = [*old.get("resumed_at", []), _now()]
+            manifest["resumed_at"] = [*old.get("resumed_at", []), utc_now()]
     store.atomic_write_json(manifest_path, manifest)
 
     episodes_run = 0
@@ -560,7 +560,7 @@ def run_gradient(cfg: SweepConfig, out_dir, resume: bool = False, quiet: bool = 
         from jaxnav.sweep.plots import make_plots
         written = make_plots(df, summary, cfg, out / store.PLOTS)
         written += gradient_plots(log, reparam, out / store.PLOTS, summary=summary)
-    manifest.update(status="complete", ended_at=_now(), columns=list(df.columns),
+    manifest.update(status="complete", ended_at=utc_now(), columns=list(df.columns),
                     episodes=len(df), best_point_id=pid,
                     episodes_evaluated=best["episodes_evaluated"],
                     episodes_soft=int(state_meta["episodes_soft"]),
@@ -616,7 +616,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
     import optax
 
     from jaxnav.sim.episode import batch_scenarios, route_nodes
-    from jaxnav.sweep.evaluate import _pad_key_nodes, plan_key, plans_for
+    from jaxnav.sweep.evaluate import pad_key_nodes, plan_key, plans_for
     from jaxnav.sweep.summary import episode_objective
 
     spec = cfg.gradient
@@ -687,7 +687,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
         scns = [data.scenarios[i] for i in train]
         kns = [ps.key_nodes[i] for i in train]
         m = max(len(route_nodes(k, sc.grid, sc.start, sc.goal)) for k, sc in zip(kns, scns))
-        shapes = dict(data.shapes, key_nodes=_pad_key_nodes(m))
+        shapes = dict(data.shapes, key_nodes=pad_key_nodes(m))
         host = batch_scenarios(scns, kns, config, shapes=shapes)
         row_of = {int(i): j for j, i in enumerate(train)}
         if trainer is None:

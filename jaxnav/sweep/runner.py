@@ -1,18 +1,15 @@
 """The sweep driver: config -> points -> chunk plan -> chunks (local or Ray) -> store -> summary.
 
-:func:`run_sweep` is what ``jaxnav sweep`` and ``python -m jaxnav.sweep`` call. ``method =
+:func:`run_sweep` is what ``jaxnav sweep`` calls. ``method =
 "gradient"`` is handed to :func:`jaxnav.sweep.gradient.run_gradient` (same folder layout, same
 :class:`SweepResult`).
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import os
-import platform
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +17,12 @@ import numpy as np
 from jaxnav.errors import ConfigError
 from jaxnav.sweep import store
 from jaxnav.sweep.config import PARAM_NAMES, SweepConfig, load_sweep_config, parse_sweep_config
+from jaxnav.sweep.manifest import MANIFEST_FORMAT, SweepResult, run_versions, utc_now
 from jaxnav.sweep.progress import Progress
 from jaxnav.sweep.space import ChunkPlan, make_chunk_plan, parameter_points
 from jaxnav.sweep.summary import best_point, episode_objective, summarise
 
 BACKENDS = ("local", "ray")
-MANIFEST_FORMAT = "jaxnav-sweep-manifest/1"
 _HOST_DEVICES_FLAG = "--xla_force_host_platform_device_count"
 
 
@@ -56,46 +53,6 @@ def use_host_devices(n: int) -> int:
         flags.append(f"{_HOST_DEVICES_FLAG}={n}")
     os.environ["XLA_FLAGS"] = " ".join(flags)
     return n
-
-
-@dataclass
-class SweepResult:
-    """What :func:`run_sweep` returns.
-
-    Attributes:
-        out_dir: the results folder.
-        config: the validated config.
-        summary: per-point table (``summary.csv``), a ``pandas.DataFrame``.
-        best: ``best.json`` content.
-        episodes: rows in the store (all chunks).
-        episodes_run: episodes simulated by this call (0 when everything was already done).
-        chunks_run / chunks_skipped: chunks written by this call / found finished.
-        wall_s: seconds this call took; episodes_per_s: episodes_run / wall_s.
-        plots: the PNG files written.
-    """
-
-    out_dir: Path
-    config: SweepConfig
-    summary: object
-    best: dict
-    episodes: int
-    episodes_run: int
-    chunks_run: int
-    chunks_skipped: int
-    wall_s: float
-    plots: list = field(default_factory=list)
-
-    @property
-    def episodes_per_s(self) -> float:
-        return self.episodes_run / self.wall_s if self.wall_s > 0 else 0.0
-
-    def results(self):
-        """All rows (``pandas.DataFrame``)."""
-        return store.load_results(self.out_dir)
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 def _coerce_config(config_or_path) -> SweepConfig:
@@ -132,18 +89,6 @@ def evaluate_chunk(evaluator, prepared, cfg: SweepConfig, points: dict, plan: Ch
     cols.update(metrics)
     cols["objective"] = episode_objective(metrics, cfg.objective)
     return cols
-
-
-def _versions() -> dict:
-    import jax
-
-    import jaxnav
-    try:
-        devices = [str(d) for d in jax.devices()]
-    except RuntimeError:  # pragma: no cover
-        devices = []
-    return {"jaxnav_version": jaxnav.__version__, "jax_version": jax.__version__,
-            "python": platform.python_version(), "host": platform.node(), "devices": devices}
 
 
 def check_sweep_dir(cfg: SweepConfig, out_dir, resume: bool) -> dict | None:
@@ -252,16 +197,16 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
         "config_hash": chash,
         "config": cfg.to_dict(),
         "source": cfg.source,
-        "started_at": _now(),
+        "started_at": utc_now(),
         "chunk_plan": plan.to_dict(),
         "n_points": n_points,
         "swept": list(cfg.swept),
     }
-    manifest.update(_versions())
+    manifest.update(run_versions())
     manifest.update(status="running", ended_at=None, backend=backend,
                     evaluator=evaluator.describe())
     if old is not None:
-        manifest["resumed_at"] = [*old.get("resumed_at", []), _now()]
+        manifest["resumed_at"] = [*old.get("resumed_at", []), utc_now()]
     store.atomic_write_json(manifest_path, manifest)
 
     if pending:
@@ -284,7 +229,7 @@ def run_sweep(config_or_path, out_dir=None, resume: bool = False, backend: str =
     if plots:
         from jaxnav.sweep.plots import make_plots
         written = make_plots(df, summary, cfg, out / store.PLOTS)
-    manifest.update(status="complete", ended_at=_now(), columns=list(df.columns),
+    manifest.update(status="complete", ended_at=utc_now(), columns=list(df.columns),
                     episodes=len(df), best_point_id=best["point_id"])
     store.atomic_write_json(manifest_path, manifest)
     return SweepResult(out_dir=out, config=cfg, summary=summary, best=best, episodes=len(df),

@@ -1,17 +1,28 @@
-"""The ``"astar-apf"`` and ``"rrt-dwa"`` pipelines for :func:`jaxnav.simulate`."""
+"""The paper's comparison pipelines (Table 1-2) for :func:`jaxnav.simulate`.
+
+- ``"astar-apf"``: improved A* (the ``"improved"`` pipeline's global plan, key nodes included)
+  + the artificial potential field controller of :mod:`jaxnav.baselines.apf` (default
+  :class:`~jaxnav.baselines.APFParams`), under the improved DWA configuration's limits.
+- ``"rrt-dwa"``: the RRT of :mod:`jaxnav.baselines.rrt` (default
+  :class:`~jaxnav.baselines.RRTConfig`, greedy shortcut smoothing) + the improved DWA.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from jaxnav.baselines.apf import APFController
 from jaxnav.baselines.rrt import RRTConfig, RRTResult, rrt_plan_many
 from jaxnav.dwa.types import DWAConfig, DWAParams
-from jaxnav.sim.api import GlobalPlan, Pipeline, _plan_improved, register_pipeline
-from jaxnav.sim.scenario import Scenario
+from jaxnav.pipelines.planning import plan_improved
+from jaxnav.pipelines.registry import GlobalPlan, Pipeline
+
+if TYPE_CHECKING:
+    from jaxnav.sim.scenario import Scenario
 
 #: The APF controller of the ``"astar-apf"`` pipeline (default :class:`APFParams`).
 APF_CONTROLLER = APFController()
@@ -22,10 +33,10 @@ RRT_CONFIG = RRTConfig()
 def plan_astar_apf(scenarios: Sequence[Scenario], params: DWAParams,
                    configs: Sequence[DWAConfig]) -> list[GlobalPlan]:
     """Improved A*, exactly the ``"improved"`` pipeline's global plan."""
-    return _plan_improved(scenarios, params, configs)
+    return plan_improved(scenarios, params, configs)
 
 
-def _global_plan(res: RRTResult, wall: float) -> GlobalPlan:
+def _rrt_plan(res: RRTResult, wall: float) -> GlobalPlan:
     metrics = {"plan_found": bool(res.found), "plan_expanded": int(res.expanded),
                "plan_iterations": int(res.iterations)}
     for name in ("length", "raw_length", "turns", "turn_angle_deg", "min_clearance"):
@@ -48,15 +59,12 @@ def plan_rrt(scenarios: Sequence[Scenario], params: DWAParams, configs: Sequence
                         [s.goal for s in scenarios], [c.robot_radius for c in configs],
                         rrt_config or RRT_CONFIG)
     wall = (time.perf_counter() - t0) / max(1, len(scenarios))
-    return [_global_plan(r, wall) for r in got]
+    return [_rrt_plan(r, wall) for r in got]
 
 
-def register_baselines(*, replace: bool = False) -> None:
-    """Register ``"astar-apf"`` and ``"rrt-dwa"`` (idempotent unless ``replace``)."""
-    from jaxnav.sim.api import pipelines
-    have = set(pipelines())
-    if replace or "astar-apf" not in have:
-        register_pipeline(Pipeline("astar-apf", plan_astar_apf, DWAConfig.improved,
-                                   APF_CONTROLLER), replace=replace)
-    if replace or "rrt-dwa" not in have:
-        register_pipeline(Pipeline("rrt-dwa", plan_rrt, DWAConfig.improved), replace=replace)
+#: A* + artificial potential field.
+ASTAR_APF = Pipeline("astar-apf", plan_astar_apf, DWAConfig.improved, APF_CONTROLLER)
+#: RRT + DWA.
+RRT_DWA = Pipeline("rrt-dwa", plan_rrt, DWAConfig.improved)
+
+__all__ = ["APF_CONTROLLER", "ASTAR_APF", "RRT_CONFIG", "RRT_DWA", "plan_astar_apf", "plan_rrt"]
