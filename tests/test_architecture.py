@@ -84,8 +84,8 @@ def _cycles(graph) -> list[list[str]]:
 
 def test_the_walk_sees_the_package():
     graph, _ = _graph()
-    assert {"jaxnav.cli", "jaxnav.sim.episode", "jaxnav.pipelines.registry"} <= set(graph)
-    assert "jaxnav.sim.episode" in graph["jaxnav.sim.api"]
+    assert {"jaxnav.cli", "jaxnav.sim.step", "jaxnav.pipelines.registry"} <= set(graph)
+    assert "jaxnav.sim.driver" in graph["jaxnav.sim.api"]
     assert "jaxnav.pipelines" in graph["jaxnav.sim.api"]
 
 

@@ -10,7 +10,7 @@ from jaxnav.dwa.types import DWAConfig
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
 from jaxnav.sim import simulate
-from jaxnav.sim.episode import simulate_batch_jit
+from jaxnav.sim.driver import simulate_batch_jit
 from jaxnav.sim.examples import corridor
 from jaxnav.sim.scenario import ObstacleSpec, Scenario, save_scenario
 
@@ -147,7 +147,7 @@ def test_chunks_give_the_same_results():
 
 def test_episode_shapes_pad_the_world_with_the_map():
     from jaxnav.sim.api import episode_shapes
-    from jaxnav.sim.episode import auto_subdivide
+    from jaxnav.sim.batching import auto_subdivide
     a = corridor(length=14, width=4, name="a")
     b = corridor(length=13, width=4, name="b")
     sa, sb = episode_shapes([a], [None]), episode_shapes([b], [None])

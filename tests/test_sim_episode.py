@@ -12,25 +12,19 @@ import pytest
 from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
-from jaxnav.sim.episode import (
-    COLLISION,
-    GOAL,
-    TIMEOUT,
-    SimOptions,
-    _advance,
-    batch_scenarios,
-    batch_shapes,
-    init_carry,
+from jaxnav.sim.batching import batch_scenarios, batch_shapes
+from jaxnav.sim.driver import (
     run_chunked,
     run_episode,
     run_episode_jit,
-    sim_step,
     simulate_batch_jit,
     simulate_sweep_jit,
-    visible_target,
 )
 from jaxnav.sim.examples import corridor, room_scenarios
+from jaxnav.sim.route_following import advance_key_node, visible_target
 from jaxnav.sim.scenario import ObstacleSpec, Scenario
+from jaxnav.sim.step import init_carry, sim_step
+from jaxnav.sim.types import COLLISION, GOAL, TIMEOUT, SimOptions
 
 # A small DWA (35 candidates) keeps the suite fast on 2 shared cores; the horizon stays the
 # standard 3 s, which at the paper's limits covers the 2.5 m braking distance from 1 m/s.
@@ -484,7 +478,7 @@ def test_key_node_advance_rule():
     start = jnp.array([0.0, 0.0])
 
     def adv(i, xy, switch=0.5):
-        return int(_advance(jnp.int32(i), jnp.array(xy), nodes, jnp.int32(3), start,
+        return int(advance_key_node(jnp.int32(i), jnp.array(xy), nodes, jnp.int32(3), start,
                             jnp.float32(switch)))
     assert adv(0, [1.0, 0.0]) == 0  # on the way, not close
     assert adv(0, [1.6, 0.1]) == 1  # within the switch distance
@@ -493,7 +487,7 @@ def test_key_node_advance_rule():
     assert adv(1, [2.3, 2.2]) == 2
     assert adv(2, [4.0, 2.0]) == 2  # never beyond the last node (the goal)
     # only n real nodes count
-    assert int(_advance(jnp.int32(1), jnp.array([2.0, 2.0]), nodes, jnp.int32(2), start,
+    assert int(advance_key_node(jnp.int32(1), jnp.array([2.0, 2.0]), nodes, jnp.int32(2), start,
                         jnp.float32(0.5))) == 1
 
 

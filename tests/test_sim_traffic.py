@@ -352,7 +352,8 @@ def test_the_line_of_sight_row_window_gives_the_full_scans_episodes(generated):
     import jax
 
     from jaxnav.sim.api import global_plans
-    from jaxnav.sim.episode import batch_scenarios, sight_rows, simulate_batch_jit
+    from jaxnav.sim.batching import batch_scenarios, sight_rows
+    from jaxnav.sim.driver import simulate_batch_jit
 
     scenarios = generated[0][:6]
     config = DWAConfig.improved(max_obstacles=8)

@@ -44,8 +44,10 @@ def run_step_bench(quick: bool = False, batch: int = 256, steps: int = 100) -> d
 
     from jaxnav.dwa.types import DWAParams
     from jaxnav.sim.api import dwa_config_for, episode_configs, global_plans
-    from jaxnav.sim.episode import SimOptions, batch_scenarios, simulate_batch_jit
+    from jaxnav.sim.batching import batch_scenarios
+    from jaxnav.sim.driver import simulate_batch_jit
     from jaxnav.sim.generator import generate_scenarios
+    from jaxnav.sim.types import SimOptions
     n = 16 if quick else 64
     scenarios = generate_scenarios("traffic", n, 7)
     params = DWAParams.default()

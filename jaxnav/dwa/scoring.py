@@ -576,7 +576,7 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
 
     ``speed_limit`` (m/s, shape (), optional): the velocity term's reference speed
     (:func:`velocity_term`; None = ``v_max``, the paper's term), e.g.
-    :func:`jaxnav.sim.episode.approach_speed`.
+    :func:`jaxnav.sim.rules.approach_speed`.
 
     The rollouts (:func:`candidate_paths`) are separable in (speed, turn rate), so the
     trigonometry costs ``n_omega * T`` evaluations and each of the ``n_v * n_omega * T`` points

@@ -174,7 +174,7 @@ def dwa_step(params: DWAParams, config: DWAConfig, state: RobotState, local_goal
         world: the static map (distance field, occupancy, integral image, resolution).
         obstacles: dynamic obstacles as sensed now (K = ``config.max_obstacles`` slots, masked).
         speed_limit: optional shape=(), m/s: the velocity term's reference speed
-            (:func:`jaxnav.sim.episode.approach_speed`); None = ``v_max`` (the paper's term).
+            (:func:`jaxnav.sim.rules.approach_speed`); None = ``v_max`` (the paper's term).
 
     Returns:
         :class:`DWAOutput`: the control, the chosen candidate index (-1 in recovery), the number

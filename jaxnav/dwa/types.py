@@ -59,7 +59,7 @@ class DWAParams(NamedTuple):
       positive it can no longer steer it round an obstacle).
     - ``corner_radius``: the improved DWA's velocity term peaks at the speed from which the robot
       can still slow down to turn at the next key node on an arc of about this radius
-      (:func:`jaxnav.sim.episode.approach_speed`); ``caution_speed`` / ``caution_gap``: and no
+      (:func:`jaxnav.sim.rules.approach_speed`); ``caution_speed`` / ``caution_gap``: and no
       faster than this near a moving obstacle on a collision course (same function).
     """
 
@@ -193,15 +193,15 @@ class DWAConfig:
     density_scaled_alpha: bool = True  # alpha scaled by the local obstacle density
     predict_obstacles: bool = True  # moving obstacles extrapolated over the horizon
     # Approach blind corners no faster than the robot can stop before the point where a hidden
-    # side aisle meets its route (jaxnav.sim.episode.blind_corner_speed).
+    # side aisle meets its route (jaxnav.sim.rules.blind_corner_speed).
     blind_corner_caution: bool = True
     # Stop short of where a moving obstacle's path crosses the route ahead, outside its way,
-    # until it has passed (jaxnav.sim.episode.give_way_speed): agents that give way do not then
+    # until it has passed (jaxnav.sim.rules.give_way_speed): agents that give way do not then
     # freeze in front of a robot standing in their path.
     give_way: bool = True
     # A robot that has stalled in front of an agent that stopped for it steps out of that
     # agent's way, to the side of the way it last saw the agent walk
-    # (jaxnav.sim.episode.step_aside_target): the agent can then go on, and so can the robot.
+    # (jaxnav.sim.rules.step_aside_target): the agent can then go on, and so can the robot.
     step_aside: bool = True
 
     def __post_init__(self):

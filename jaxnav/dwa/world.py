@@ -73,7 +73,7 @@ def _world_grid(grid: Grid, pad_to, subdivide: int) -> Grid:
 def static_world_arrays(grid: Grid, pad_to: tuple[int, int] | None = None, *,
                         subdivide: int = 1) -> StaticWorld:
     """:func:`static_world_from_grid` as NumPy arrays (the same values and dtypes), for code
-    that builds many worlds on the host and stacks them (``jaxnav.sim.episode``)."""
+    that builds many worlds on the host and stacks them (``jaxnav.sim.batching``)."""
     g = _world_grid(grid, pad_to, subdivide)
     s = int(subdivide)
     if s > 1 and g.height % s == 0 and g.width % s == 0:

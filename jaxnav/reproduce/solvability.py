@@ -357,7 +357,7 @@ def _robot_limits(scn) -> dict:
     """The scenario robot's speed, turn-rate and acceleration limits (``DWAConfig()`` with its
     ``robot`` overrides)."""
     from jaxnav.dwa.types import DWAConfig
-    from jaxnav.sim.episode import robot_config
+    from jaxnav.sim.batching import robot_config
     c = robot_config(DWAConfig(), scn.robot)
     return {k: getattr(c, k) for k in ("v_max", "v_min", "omega_max", "a_max", "alpha_max")}
 

@@ -6,53 +6,49 @@ public so that sweeps can batch once and vmap over parameter sets (``simulate_sw
 file's reader, say) does not import the planners.
 """
 
+from jaxnav.sim.batching import batch_scenarios, batch_shapes, robot_config, route_nodes, steps_for
 from jaxnav.sim.clearance import exact_static_distance, row_blocked_neighbours
-from jaxnav.sim.episode import (
-                            REASONS,
-                            TRAJECTORY_COLUMNS,
-                            EpisodeBatch,
-                            EpisodeOutput,
-                            SimCarry,
-                            SimOptions,
-                            batch_scenarios,
-                            batch_shapes,
-                            finish_episode,
-                            init_carry,
-                            robot_config,
-                            route_nodes,
-                            run_chunked,
-                            run_episode,
-                            run_episode_jit,
-                            sim_step,
-                            simulate_batch,
-                            simulate_batch_jit,
-                            simulate_sweep,
-                            simulate_sweep_jit,
-                            steps_for,
+from jaxnav.sim.driver import (
+    run_chunked,
+    run_episode,
+    run_episode_jit,
+    simulate_batch,
+    simulate_batch_jit,
+    simulate_sweep,
+    simulate_sweep_jit,
 )
 from jaxnav.sim.generator import generate_scenarios, write_scenarios
 from jaxnav.sim.obstacle_clearance import swept_obstacle_gaps
 from jaxnav.sim.obstacles import (
-                            AgentState,
-                            ObstacleTracks,
-                            obstacle_positions,
-                            obstacle_velocities,
-                            obstacles_present,
-                            sense,
-                            tracks_from_specs,
-                            yield_holds,
+    AgentState,
+    ObstacleTracks,
+    obstacle_positions,
+    obstacle_velocities,
+    obstacles_present,
+    sense,
+    tracks_from_specs,
+    yield_holds,
 )
 from jaxnav.sim.scenario import (
-                            FORMAT,
-                            OBSTACLE_KINDS,
-                            ObstacleSpec,
-                            Scenario,
-                            load_scenario,
-                            save_scenario,
-                            scenario_from_dict,
-                            scenario_to_dict,
+    FORMAT,
+    OBSTACLE_KINDS,
+    ObstacleSpec,
+    Scenario,
+    load_scenario,
+    save_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
 )
 from jaxnav.sim.sensing import line_of_sight
+from jaxnav.sim.step import finish_episode, init_carry, sim_step
+from jaxnav.sim.types import (
+    REASONS,
+    TRAJECTORY_COLUMNS,
+    EpisodeBatch,
+    EpisodeOutput,
+    SimCarry,
+    SimOptions,
+)
 
 __all__ = [
     "AgentState", "FORMAT", "OBSTACLE_KINDS", "REASONS", "TRAJECTORY_COLUMNS", "EpisodeBatch",

@@ -24,19 +24,16 @@ from jaxnav.dwa.types import DWAConfig, DWAParams, decimal_float32
 from jaxnav.errors import ConfigError
 from jaxnav.pipelines import GlobalPlan, Pipeline, ReplanRequest, get_pipeline
 from jaxnav.pipelines.planning import astar_plans
-from jaxnav.sim.episode import (
-    REASONS,
-    SimOptions,
+from jaxnav.sim.batching import (
     auto_subdivide,
     batch_scenarios,
     batch_shapes,
-    pad_chunk,
     robot_config,
-    run_blocks,
-    run_chunked,
     steps_for,
 )
+from jaxnav.sim.driver import pad_chunk, run_blocks, run_chunked
 from jaxnav.sim.scenario import Scenario, scenarios_from, static_clearance
+from jaxnav.sim.types import REASONS, SimOptions
 
 #: Control steps between two replanning checks (1 s at dt 0.1 s).
 REPLAN_BLOCK_STEPS = 10
@@ -60,7 +57,7 @@ def _tree_take(out, n):
 # ------------------------------------------------------------------------------ A* pipelines
 # ------------------------------------------------------------------------------ replanning
 class _Replanner:
-    """The ``between_blocks`` hook of :func:`jaxnav.sim.episode.run_blocks` for one chunk."""
+    """The ``between_blocks`` hook of :func:`jaxnav.sim.driver.run_blocks` for one chunk."""
 
     def __init__(self, pipe, params, config, scenarios, batch, real=None):
         from jaxnav.sim.obstacles import STATIC
@@ -75,7 +72,8 @@ class _Replanner:
         self.failures = np.zeros(len(scenarios), np.int64)
 
     def __call__(self, carry, t):
-        from jaxnav.sim.episode import route_nodes, route_suffix
+        from jaxnav.sim.batching import route_nodes
+        from jaxnav.sim.route_following import route_suffix
         tr = self.batch.tracks
         p0 = np.asarray(tr.p0, np.float64)
         radius = np.asarray(tr.radius, np.float64)
@@ -245,7 +243,7 @@ def sim_options(planner: str = "improved", options: SimOptions | None = None) ->
 
 def episode_shapes(scenarios: Sequence[Scenario], key_nodes_list, *,
                    replanning: bool = False) -> dict:
-    """Padded batch shapes (:func:`jaxnav.sim.episode.batch_shapes`) rounded up to
+    """Padded batch shapes (:func:`jaxnav.sim.batching.batch_shapes`) rounded up to
     :data:`SHAPE_MULTIPLE`, with the DWA world the padded map times the subdivision: maps that
     pad to one map shape (a 15- and a 16-cell corridor) then share one world shape, hence one
     compilation. ``replanning`` adds :data:`REPLAN_EXTRA_NODES` key-node slots."""
@@ -278,7 +276,7 @@ def run_planned(scenarios: Sequence[Scenario], key_nodes_list, params, config: D
         shapes: padded shapes (default :func:`episode_shapes` of these scenarios).
 
     Returns:
-        ``(out, replan_failures)``: :class:`jaxnav.sim.episode.EpisodeOutput` with NumPy
+        ``(out, replan_failures)``: :class:`jaxnav.sim.types.EpisodeOutput` with NumPy
         leaves of leading size E, and the failed replans per episode, int64 ``(E,)``.
     """
     import jax

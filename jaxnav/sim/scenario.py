@@ -3,7 +3,7 @@
 A :class:`Scenario` is a host-side, frozen description: the static map, the start pose, the goal,
 the dynamic obstacles (whose motion is fixed by the file, whatever the robot does), the time limit
 and optional robot overrides. The simulator turns a batch of them into padded device arrays
-(:mod:`jaxnav.sim.episode`).
+(:mod:`jaxnav.sim.driver`).
 
 File format (every key below is checked; unknown keys are errors at every level)::
 

@@ -1,6 +1,6 @@
 """A differentiable relaxation of the episode, for gradient tuning of the DWA parameters.
 
-The hard episode (:mod:`jaxnav.sim.episode`) picks the admissible argmax at every step and ends
+The hard episode (:mod:`jaxnav.sim.driver`) picks the admissible argmax at every step and ends
 at the first contact or at the goal: piecewise constant in the parameters, so its gradient is
 zero almost everywhere. This module keeps the simulator's step and replaces the three
 non-smooth parts (all choices below are static :class:`SoftOptions` or traced arguments):
@@ -86,7 +86,9 @@ import jax.numpy as jnp
 
 from jaxnav.dwa.types import DWAConfig, DWAOutput, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.errors import ConfigError
-from jaxnav.sim.episode import EpisodeBatch, SimOptions, init_carry, sim_step
+from jaxnav.sim.route_following import safe_norm
+from jaxnav.sim.step import init_carry, sim_step
+from jaxnav.sim.types import EpisodeBatch, SimOptions
 
 GEOMETRY_GRADIENTS = ("full", "no_clearance", "none")
 
@@ -322,26 +324,19 @@ def _clip_bwd(max_norm, _, g):
 _clip_cotangent.defvjp(_clip_fwd, _clip_bwd)
 
 
-def _norm(d):
-    """|d| over the last axis, 0 at 0 with a finite (zero) gradient there."""
-    d2 = jnp.sum(d * d, axis=-1)
-    pos = d2 > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, d2, 1.0)), 0.0)
-
-
 def _remaining_route(xy, key_index, nodes, n):
     """Distance (m) to key node ``key_index`` plus the polyline from it to node ``n - 1``."""
     m = nodes.shape[0]
-    seg = _norm(nodes[1:] - nodes[:-1])  # shape=(M-1,)
+    seg = safe_norm(nodes[1:] - nodes[:-1])  # shape=(M-1,)
     j = jnp.arange(m - 1)
     rest = jnp.sum(jnp.where((j >= key_index) & (j < n - 1), seg, 0.0))
-    return _norm(xy - nodes[key_index]) + rest
+    return safe_norm(xy - nodes[key_index]) + rest
 
 
 def _current_clearance(xy, t, episode: EpisodeBatch, agents, dt):
     """Exact disc clearance (m) at ``xy`` and time ``t``: static squares and present discs (the
     hard episode's own measurement)."""
-    from jaxnav.sim.episode import clearances_at
+    from jaxnav.sim.step import clearances_at
     static, obstacles = clearances_at(xy, t, episode, agents, dt)
     return jnp.minimum(static, obstacles)
 
@@ -377,7 +372,7 @@ def soft_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, ma
     tol = jnp.where(episode.goal_tolerance > 0, episode.goal_tolerance, params.goal_tolerance)
     carry0 = init_carry(params, config, episode)
     xy0 = carry0.robot.pose[:2]
-    gd0 = _norm(xy0 - goal)
+    gd0 = safe_norm(xy0 - goal)
 
     sc, sg_ = options.contact_softness_m, options.goal_softness_m
 
@@ -401,7 +396,7 @@ def soft_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, ma
                                                          float(options.cotangent_clip)))
         new, _ = sim_step(params, config, episode, carry, max_steps, sim_opts)
         xy = new.robot.pose[:2]
-        gd = _norm(xy - goal)
+        gd = safe_norm(xy - goal)
         gmin = jnp.minimum(gmin, gd)
         # The route lives in the carry where the simulator can replan it.
         rem = _remaining_route(xy, new.key_index, getattr(new, "key_nodes", nodes),
@@ -457,8 +452,8 @@ def soft_episode(params: DWAParams, config: DWAConfig, episode: EpisodeBatch, ma
 
     w = jnp.where(valid[1:], alive[:-1], 0.0)  # weight of step k = 1..T
     travel_time = dt * jnp.sum(w)
-    path_length = jnp.sum(w * _norm(pose[1:, :2] - pose[:-1, :2]))
-    turn = jnp.degrees(jnp.sum(w * _norm(vel[1:, 1:2]) * dt))
+    path_length = jnp.sum(w * safe_norm(pose[1:, :2] - pose[:-1, :2]))
+    turn = jnp.degrees(jnp.sum(w * safe_norm(vel[1:, 1:2]) * dt))
     seen = jnp.isfinite(mobst[-1])
     mobst_safe = jnp.where(jnp.isfinite(mobst), mobst, 0.0)
     if options.clearance_penalty:

@@ -291,7 +291,7 @@ class SimData:
 
 def planned_episode_batch(cfg, safety_distance: float):
     """Every scenario of ``cfg`` that has a global path at ``safety_distance``, padded into one
-    device :class:`jaxnav.sim.episode.EpisodeBatch` (key nodes to a multiple of 8), for analyses
+    device :class:`jaxnav.sim.types.EpisodeBatch` (key nodes to a multiple of 8), for analyses
     that run the soft episode over them (``scripts/soft_*_check.py``).
 
     Returns ``(batch, scenario_ids, prepared)``; the DWA configuration is
@@ -299,7 +299,7 @@ def planned_episode_batch(cfg, safety_distance: float):
     import jax
     import jax.numpy as jnp
 
-    from jaxnav.sim.episode import batch_scenarios, route_nodes
+    from jaxnav.sim.batching import batch_scenarios, route_nodes
     prepared = SimEvaluator().prepare(cfg)
     data = prepared.data
     plans = plans_for(prepared, cfg, plan_key(cfg, float(safety_distance)))
@@ -317,7 +317,7 @@ def _episode_runner(config, max_steps: int, options):
     """Jitted: E episodes, each with its own parameters (leaves (E,)) and scenario."""
     import jax
 
-    from jaxnav.sim.episode import run_episode
+    from jaxnav.sim.driver import run_episode
 
     def run(params, batch):
         return jax.vmap(lambda p, ep: run_episode(p, config, ep, max_steps, options,
@@ -346,16 +346,16 @@ def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
     import jax
     import jax.numpy as jnp
 
-    from jaxnav.sim import episode as ep_mod
-    finish_one = ep_mod.finish_episode
+    from jaxnav.sim import step as sim_step_mod
+    finish_one = sim_step_mod.finish_episode
 
     def advance(params, batch, carry, fresh):
         def one(p, e, c, new):
             c = jax.tree.map(lambda a, b: jnp.where(new, a, b),
-                             ep_mod.init_carry(p, config, e), c)
+                             sim_step_mod.init_carry(p, config, e), c)
 
             def body(c, _):
-                c, _ = ep_mod.sim_step(p, config, e, c, max_steps, options)
+                c, _ = sim_step_mod.sim_step(p, config, e, c, max_steps, options)
                 return c, None
             return jax.lax.scan(body, c, None, length=options.block_steps)[0]
         return jax.vmap(one)(params, batch, carry, fresh)
@@ -389,8 +389,8 @@ def _empty_carry(config, lane_params, lane_batch):
     """Carries of the right shapes with every lane done (on the host; nothing compiles)."""
     import jax
 
-    from jaxnav.sim import episode as ep_mod
-    shapes = jax.eval_shape(jax.vmap(lambda p, e: ep_mod.init_carry(p, config, e)),
+    from jaxnav.sim import step as sim_step_mod
+    shapes = jax.eval_shape(jax.vmap(lambda p, e: sim_step_mod.init_carry(p, config, e)),
                             lane_params, lane_batch)
     carry = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
     return carry._replace(done=np.ones(carry.done.shape, bool))
@@ -414,7 +414,7 @@ class _RecentWorlds(dict):
 
 
 class _Rows:
-    """Episode rows (:func:`jaxnav.sim.episode.batch_scenarios`, one per episode) built ahead in a
+    """Episode rows (:func:`jaxnav.sim.batching.batch_scenarios`, one per episode) built ahead in a
     background thread, ``block`` episodes at a time, at most ``ahead`` episodes ahead of use:
     building a row (the DWA's distance field at its subdivision) costs about as much as a few
     control steps of every lane, and overlaps with the simulation this way. Host memory holds
@@ -437,7 +437,7 @@ class _Rows:
         self.worlds = _RecentWorlds(WORLD_CACHE_MAPS)
 
     def _build(self, b):
-        from jaxnav.sim.episode import batch_scenarios
+        from jaxnav.sim.batching import batch_scenarios
         scns, kns, config, shapes = self.args
         lo, hi = b * self.block, min((b + 1) * self.block, self.g)
         t0 = time.perf_counter()
@@ -581,7 +581,7 @@ class SimEvaluator:
 
     def prepare(self, cfg) -> Prepared:
         from jaxnav.sim.api import dwa_config_for, episode_configs, episode_shapes
-        from jaxnav.sim.episode import steps_for
+        from jaxnav.sim.batching import steps_for
         from jaxnav.sweep.space import parameter_points
         scenarios, seeds = load_scenarios(cfg)
         base = dwa_config_for(cfg.planner, cfg.dwa)
@@ -622,7 +622,8 @@ class SimEvaluator:
         from jaxnav.dwa.types import DWAParams
         from jaxnav.pipelines import get_pipeline
         from jaxnav.sim.api import has_static, sim_options, start_clearances
-        from jaxnav.sim.episode import REASONS, SimOptions, route_nodes
+        from jaxnav.sim.batching import route_nodes
+        from jaxnav.sim.types import REASONS, SimOptions
 
         data: SimData = prepared.data
         scenario_id = np.asarray(scenario_id, np.int64)
@@ -713,7 +714,7 @@ class SimEvaluator:
         """All episodes of the group in one vmapped call (lanes run until the longest ends)."""
         import jax
 
-        from jaxnav.sim.episode import batch_scenarios
+        from jaxnav.sim.batching import batch_scenarios
         g = len(scns)
         # pad to the whole call's size (a multiple of the device count): every full chunk
         # shares one compilation whatever its no-path count
@@ -735,7 +736,7 @@ class SimEvaluator:
         :class:`_Rows`) and the done flags come back."""
         import jax
 
-        from jaxnav.sim.episode import batch_scenarios
+        from jaxnav.sim.batching import batch_scenarios
         g = len(scns)
         # Longest first (by time limit, which grows with the route): the lanes then run out of
         # work together instead of waiting for one long episode admitted last. Each episode's

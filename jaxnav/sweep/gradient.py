@@ -615,7 +615,7 @@ def _optimise(cfg, out, prepared, evaluator, view, reparam, outers, train_all, h
     import jax.numpy as jnp
     import optax
 
-    from jaxnav.sim.episode import batch_scenarios, route_nodes
+    from jaxnav.sim.batching import batch_scenarios, route_nodes
     from jaxnav.sweep.evaluate import pad_key_nodes, plan_key, plans_for
     from jaxnav.sweep.summary import episode_objective
 
