@@ -23,9 +23,11 @@ from jaxnav.dwa.window import window_bounds
 from jaxnav.dwa.world import static_world_from_grid
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
-from jaxnav.sim.episode import SimOptions, batch_scenarios, run_chunked, steps_for
+from jaxnav.sim.batching import batch_scenarios, steps_for
+from jaxnav.sim.driver import run_chunked
 from jaxnav.sim.examples import room_map
 from jaxnav.sim.scenario import Scenario
+from jaxnav.sim.types import SimOptions
 
 CFG = DWAConfig.improved(max_obstacles=2)
 PARAMS = DWAParams.default()

@@ -12,7 +12,7 @@ from jaxnav.dwa import DWAConfig, DWAParams, RobotState, dwa_step, static_world_
 from jaxnav.dwa.types import Obstacles
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
-from jaxnav.sim.episode import SimOptions, batch_scenarios
+from jaxnav.sim.batching import batch_scenarios
 from jaxnav.sim.examples import room_map, room_scenarios
 from jaxnav.sim.scenario import ObstacleSpec, Scenario
 from jaxnav.sim.soft import (
@@ -25,6 +25,7 @@ from jaxnav.sim.soft import (
     soft_objective,
     soft_probabilities,
 )
+from jaxnav.sim.types import SimOptions
 
 # A small DWA keeps the suite quick on 2 shared cores (the standard horizon of 3 s).
 CFG = DWAConfig.improved(n_v=5, n_omega=7)
@@ -126,7 +127,7 @@ def test_soft_controls_along_hard_episodes_are_the_hard_controls(room):
     argmax takes the lower index, the softmax averages). Whole soft runs are not compared: the
     closed loop amplifies float rounding until some later near-tie resolves differently."""
     from jaxnav.dwa import score_candidates
-    from jaxnav.sim.episode import init_carry, sim_step
+    from jaxnav.sim.step import init_carry, sim_step
 
     def gap_controller(params, config, state, local_goal, goal, world, obstacles,
                        speed_limit=None):

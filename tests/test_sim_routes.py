@@ -12,7 +12,8 @@ import pytest
 from jaxnav.dwa.types import DWAConfig, DWAParams
 from jaxnav.errors import ScenarioError
 from jaxnav.grid import Grid
-from jaxnav.sim.episode import SimOptions, batch_scenarios, simulate_batch_jit
+from jaxnav.sim.batching import batch_scenarios
+from jaxnav.sim.driver import simulate_batch_jit
 from jaxnav.sim.obstacle_clearance import swept_obstacle_gaps
 from jaxnav.sim.obstacles import (
     AgentState,
@@ -24,6 +25,7 @@ from jaxnav.sim.obstacles import (
     yield_holds,
 )
 from jaxnav.sim.scenario import ObstacleSpec, Scenario, load_scenario
+from jaxnav.sim.types import SimOptions
 
 DT = 0.1
 # An L: 3 m east, then 4 m south (+y), at 0.5 m/s from t = 2 s.

@@ -11,7 +11,7 @@ from jaxnav.dwa.types import DWAConfig, DWAParams, Obstacles
 from jaxnav.dwa.world import static_world_from_grid
 from jaxnav.grid import Grid
 from jaxnav.sim.clearance import row_blocked_neighbours
-from jaxnav.sim.episode import (
+from jaxnav.sim.rules import (
     BLIND_STOP_BUFFER_M,
     GIVE_WAY_CORRIDOR_M,
     STEP_ASIDE_GAP_M,
