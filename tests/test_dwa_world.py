@@ -17,7 +17,7 @@ from jaxnav.dwa import (
     static_clearance,
     static_world_from_grid,
 )
-from jaxnav.dwa.scoring import scaled_alpha
+from jaxnav.dwa.critics.heading import scaled_alpha
 from jaxnav.errors import ConfigError
 from jaxnav.grid import Grid
 

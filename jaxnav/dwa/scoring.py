@@ -50,7 +50,7 @@ admissible iff
 - ``heading = 1 - |wrap(bearing(end -> target) - theta_end)| / pi`` in [0, 1]: the heading error
   at the rollout's end with respect to the bearing from the rollout's end to the target; target =
   the next key node (``local_goal``) when ``config.heading_to_key_node`` else the final ``goal``;
-- ``dist`` (m, :func:`dist_term`): with ``e = clearance - safety_distance``, ``min(e, cap) +
+- ``dist`` (m, :func:`jaxnav.dwa.critics.clearance.dist_term`): with ``e = clearance - safety_distance``, ``min(e, cap) +
   min(e, 0)``, floored at its value for ``clearance = -(2 robot_radius + obstacle_margin)`` (the
   robot's centre inside an obstacle disc of its own size) and shifted by it so that it is >= 0. Every trajectory farther than ``D + cap`` from everything scores the same (the
   classic DWA cap); below that the score falls with the clearance, twice as fast inside the soft
@@ -66,16 +66,10 @@ admissible iff
   last period: the candidate's own speed for ``config.rollout = "constant"`` (the paper), where a
   speed ramp ends for ``"ramp"`` / ``"ramp_v"`` (:func:`candidate_paths`).
 
-**Normalisation** (the paper's sigma, the clearance sum floored): heading and velocity are
-divided by their sums over the admissible candidates, dist by ``max(sum, clearance_floor *
-n_admissible * dist_max)`` (each zero when its denominator is zero; ``dist_max`` the term's
-largest value, :func:`dist_max`). With ``clearance_floor
-= 0`` this is the paper's sigma exactly (each normalised term sums to 1 over the admissible set).
-The floor acts only when dist is small for most candidates (clearance a little above D), where
-plain sigma turns millimetres of clearance into a full-weight preference: a robot a little beyond
-the soft margin would always pick the shortest, slowest rollout and stop. Heading and velocity
-keep plain sigma on purpose: at rest the velocity term's relative spread is large, which is what
-gets a stopped robot going again.
+**Normalisation**: heading and velocity by the paper's sigma (divided by their sums over the
+admissible candidates), dist likewise or, with ``config.normalisation = "range"``, by its range
+over the admissible candidates (at least ``clearance_range``) times their count; each zero when
+its denominator is zero.
 
 **Density-scaled alpha** (improved DWA, ``config.density_scaled_alpha``): ``rho`` = blocked-cell
 fraction of the ``(2r+1)^2``-cell square centred on the robot's cell, ``r = floor(sensor_range /
@@ -85,7 +79,9 @@ wall and padding is blocked), so padding a map to a batch shape does not change 
 clutter, larger in open space, unchanged at ``rho = density_reference``; smooth in both
 parameters.
 
-**Score** ``= alpha_eff * heading_n + delta * dist_n + gamma * velocity_n``; the DWA picks the
+**Score** ``= alpha_eff * heading_n + delta * dist_n + gamma * velocity_n``: each term is a
+critic of :mod:`jaxnav.dwa.critics` (``config.critics`` names them), weighted in
+:func:`combine_scores`; the DWA picks the
 admissible argmax (:func:`jaxnav.dwa.step.select_candidate`); a differentiable relaxation can
 replace that by a softmax over ``score`` restricted to ``admissible``.
 """
@@ -98,6 +94,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxnav.dwa.critics import combine
 from jaxnav.dwa.dynamics import arc_end, chord_xy, horner, ramp_chords, wrap_angle
 from jaxnav.dwa.types import DWAConfig, DWAParams, Obstacles, RobotState, StaticWorld
 from jaxnav.dwa.window import window_axes
@@ -147,11 +144,10 @@ class CandidateScores(NamedTuple):
     """Per-candidate scores of one DWA step (see the module docstring for conventions)."""
 
     geometry: CandidateGeometry
-    dist: jax.Array  # shape=(N,), float32, m: raw clearance term (soft-margin excess, capped)
-    heading_n: jax.Array  # shape=(N,), float32: heading normalised over admissible candidates
-    dist_n: jax.Array  # shape=(N,), float32
-    velocity_n: jax.Array  # shape=(N,), float32
-    alpha_eff: jax.Array  # shape=(), float32: heading weight after density scaling
+    dist: jax.Array  # shape=(N,), float32, m: raw clearance term (zeros without that critic)
+    terms: jax.Array  # shape=(C, N), float32: each critic (config.critics order), normalised
+    weights: jax.Array  # shape=(C,), float32: each critic's weight
+    alpha_eff: jax.Array  # shape=(), float32: heading weight after density scaling (0 without)
     score: jax.Array  # shape=(N,), float32: weighted sum; only meaningful where admissible
     n_admissible: jax.Array  # shape=(), int32: admissible candidates
 
@@ -353,13 +349,6 @@ def local_density(xy: jax.Array, world: StaticWorld, sensor_range: float) -> jax
     return jnp.clip((inside_blocked + (full - inside_area)) / full, 0.0, 1.0)
 
 
-def scaled_alpha(params: DWAParams, config: DWAConfig, density: jax.Array) -> jax.Array:
-    """``alpha * exp(density_factor * (density_reference - rho))`` when density scaling is on."""
-    if not config.density_scaled_alpha:
-        return jnp.asarray(params.alpha, jnp.float32)
-    return params.alpha * jnp.exp(params.density_factor * (config.density_reference - density))
-
-
 # ---------------------------------------------------------------------------------- terms
 # atan(r) = r * P(r^2) on [0, 1]: a degree-17 odd polynomial fitted here (least squares with
 # Lawson's minimax reweighting); it errs by < 1e-7 rad evaluated in float32, about one ulp of
@@ -418,26 +407,6 @@ def velocity_term(v: jax.Array, config: DWAConfig, v_ref=None) -> jax.Array:
         return jnp.clip((v - config.v_min) / span, 0.0, 1.0)
     v_ref = jnp.clip(jnp.asarray(v_ref, jnp.float32), config.v_min, config.v_max)
     return jnp.clip((v_ref - config.v_min - jnp.abs(v - v_ref)) / span, 0.0, 1.0)
-
-
-def dist_term(clearance: jax.Array, safety_distance: jax.Array, cap, robot_radius,
-              obstacle_margin=0.0) -> jax.Array:
-    """The clearance term (m, >= 0; module docstring): ``e = clearance - D`` capped at ``cap``,
-    falling at twice the rate below 0 (inside the soft margin), floored at ``clearance = -(2 r +
-    obstacle_margin)`` (the robot's centre inside an obstacle of its own size), shifted to start
-    at 0. Its largest value is :func:`dist_max`."""
-    e = clearance - safety_distance
-    low = _dist_low(safety_distance, robot_radius, obstacle_margin)
-    return jnp.clip(jnp.minimum(e, cap) + jnp.minimum(e, 0.0), low, cap) - low
-
-
-def _dist_low(safety_distance, robot_radius, obstacle_margin):
-    return -2.0 * (2.0 * robot_radius + obstacle_margin + safety_distance)
-
-
-def dist_max(safety_distance, cap, robot_radius, obstacle_margin=0.0):
-    """The largest value of :func:`dist_term` (m): ``cap + 2 (2 r + obstacle_margin + D)``."""
-    return cap - _dist_low(safety_distance, robot_radius, obstacle_margin)
 
 
 def normalise(term: jax.Array, admissible: jax.Array, floor=0.0, term_max=1.0) -> jax.Array:
@@ -672,36 +641,18 @@ def candidate_geometry(config: DWAConfig, state: RobotState, target: jax.Array,
 
 def combine_scores(params: DWAParams, config: DWAConfig,
                    geometry: CandidateGeometry) -> CandidateScores:
-    """Weight and normalise the terms: the only part of the DWA that depends on ``params``.
+    """Weight and normalise the critics (``config.critics``, :mod:`jaxnav.dwa.critics`): the only
+    part of the DWA that depends on ``params``.
 
     Smooth in every parameter (the admissible set is fixed by the geometry), so a differentiable
     relaxation can reuse it and replace the argmax by a softmax over ``score``.
     """
-    adm = geometry.admissible
-    cap = jnp.asarray(params.clearance_cap, jnp.float32)
-    dist = dist_term(geometry.clearance, params.safety_distance, cap, config.robot_radius,
-                     config.obstacle_margin)
-    # One reduction for the three sums and the admissible count (fewer kernels per step).
-    terms = jnp.stack([geometry.heading, dist, geometry.velocity, jnp.ones_like(dist)])
-    totals = jnp.sum(jnp.where(adm[None, :], terms, 0.0), axis=-1, keepdims=True)  # shape=(4, 1)
-    count = totals[3:4]  # shape=(1, 1): admissible candidates
-    ok = totals > 0
-    heading_n, dist_n, velocity_n, _ = jnp.where(ok, terms / jnp.where(ok, totals, 1.0), 0.0)
-    n_admissible = totals[3, 0].astype(jnp.int32)
-    if config.normalisation == "range":
-        # dist by its range over the admissible candidates (at least clearance_range), scaled by
-        # 1 / n_admissible like the summed terms (module docstring).
-        big = jnp.float32(1e30)
-        lo = jnp.min(jnp.where(adm, dist, big))
-        hi = jnp.max(jnp.where(adm, dist, -big))
-        span = jnp.maximum(hi - lo, params.clearance_range)
-        n_adm = jnp.maximum(count[0, 0], 1.0)
-        dist_n = jnp.where(count[0, 0] > 0, (dist - lo) / (span * n_adm), 0.0)
-    alpha_eff = scaled_alpha(params, config, geometry.density)
-    score = alpha_eff * heading_n + params.delta * dist_n + params.gamma * velocity_n
-    return CandidateScores(geometry=geometry, dist=dist, heading_n=heading_n, dist_n=dist_n,
-                           velocity_n=velocity_n, alpha_eff=alpha_eff, score=score,
-                           n_admissible=n_admissible)
+    c = combine(params, config, geometry)
+    names = config.critics
+    dist = c.raw[names.index("clearance")] if "clearance" in names else jnp.zeros_like(c.score)
+    alpha_eff = c.weights[names.index("heading")] if "heading" in names else jnp.float32(0.0)
+    return CandidateScores(geometry=geometry, dist=dist, terms=c.terms, weights=c.weights,
+                           alpha_eff=alpha_eff, score=c.score, n_admissible=c.n_admissible)
 
 
 def score_candidates(params: DWAParams, config: DWAConfig, state: RobotState,

@@ -203,8 +203,16 @@ class DWAConfig:
     # agent's way, to the side of the way it last saw the agent walk
     # (jaxnav.sim.rules.step_aside_target): the agent can then go on, and so can the robot.
     step_aside: bool = True
+    # The scoring terms a step weights (jaxnav.dwa.critics, registered by name), in this order.
+    critics: tuple[str, ...] = ("heading", "clearance", "velocity")
 
     def __post_init__(self):
+        if isinstance(self.critics, list):  # from a TOML or JSON table
+            object.__setattr__(self, "critics", tuple(self.critics))
+        if (not isinstance(self.critics, tuple) or not self.critics
+                or not all(isinstance(c, str) for c in self.critics)):
+            raise ConfigError(f"must be a non-empty list of critic names, got {self.critics!r}",
+                              field="critics")
         if self.normalisation not in NORMALISATIONS:
             raise ConfigError(f"must be one of {list(NORMALISATIONS)}, got "
                               f"{self.normalisation!r}", field="normalisation")
@@ -214,8 +222,8 @@ class DWAConfig:
         for f in fields(self):
             v = getattr(self, f.name)
             kind = type(f.default)  # each field's type is its default's
-            if kind is str:
-                continue  # checked against its choices above
+            if kind in (str, tuple):
+                continue  # checked above
             if kind is bool:
                 if not isinstance(v, bool):
                     raise ConfigError(f"must be true or false, got {v!r}", field=f.name)
