@@ -330,3 +330,15 @@ def test_sighting_escape_tells_an_ambush_from_a_collision_the_robot_could_avoid(
     assert got["sighted_at"] == pytest.approx(4.5) and got["escape"] is False
     with pytest.raises(ConfigError):
         sighting_escape(on_top, result, beam=0)
+
+
+def test_route_agents_are_refused_by_name(tmp_path, capsys):
+    from jaxnav.sim.traffic import traffic_scenarios
+    scn = traffic_scenarios(1, 3)[0]
+    with pytest.raises(ConfigError, match=r"obstacles\[0\] is a route agent") as e:
+        solvability(scn)
+    assert e.value.field == "obstacles"
+    f = _write(scn, tmp_path, "t")
+    assert main(["solvability", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "route agent" in err

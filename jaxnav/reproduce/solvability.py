@@ -280,6 +280,12 @@ def solvability(scenario, *, cell: float = 0.05, dt: float = DEFAULT_DT,
         return Solvability(scenario=scn.label, optimistic=first, optimistic_goal_time=t,
                            lattice=first, lattice_goal_time=t, cell=h)
     obs = scn.obstacles
+    route = [i for i, o in enumerate(obs) if o.kind == "route"]
+    if route:
+        raise ConfigError(f"{scn.label}: obstacles[{route[0]}] is a route agent; the "
+                          "reachability bounds know linear, sinusoidal and static obstacles only "
+                          "(traffic scenarios are solvable by construction: "
+                          "jaxnav.sim.traffic.solvable)", field="obstacles")
     p0, vel, amp, period, normal, radii, appear = motion_arrays(obs)
     xc = (np.arange(ww) + 0.5) * h
     yc = (np.arange(hh) + 0.5) * h
