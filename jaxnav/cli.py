@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from jaxnav.errors import ConfigError, JaxnavError
-from jaxnav.outputs import GIF_SUFFIXES, check_output_file
+from jaxnav.outputs import GIF_SUFFIXES, check_output_file, jsonable
 
 
 class UsageError(JaxnavError):
@@ -34,26 +34,8 @@ def _cell(text: str, field: str) -> tuple[int, int]:
     return x, y
 
 
-def _jsonable(x):
-    import numpy as np
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        x = float(x)
-        return x if np.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def _print_json(obj) -> None:
-    print(json.dumps(_jsonable(obj), separators=(",", ":")))
+    print(json.dumps(jsonable(obj), separators=(",", ":")))
 
 
 # ---------------------------------------------------------------------------------- plan

@@ -1,10 +1,13 @@
-"""Checks on the files a command will write, made before any work starts (a bad name fails at
-once with a :class:`jaxnav.errors.ConfigError` naming the option, not after the compute)."""
+"""What commands write: checks on the files, made before any work starts (a bad name fails at
+once with a :class:`jaxnav.errors.ConfigError` naming the option, not after the compute), and
+results made JSON-able."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+import numpy as np
 
 from jaxnav.errors import ConfigError
 
@@ -32,4 +35,23 @@ def check_output_file(path, option: str, suffixes=FIGURE_SUFFIXES) -> None:
         raise ConfigError(f"folder {folder} is not writable", field=option)
 
 
-__all__ = ["FIGURE_SUFFIXES", "GIF_SUFFIXES", "check_output_file"]
+def jsonable(x):
+    """``x`` with NumPy arrays and scalars as lists and Python numbers, non-finite floats as
+    None (JSON has no NaN) and mapping keys as strings."""
+    if isinstance(x, dict):
+        return {k if isinstance(k, str) else str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+__all__ = ["FIGURE_SUFFIXES", "GIF_SUFFIXES", "check_output_file", "jsonable"]

@@ -19,14 +19,6 @@ def cpu_model() -> str:
     return cpu
 
 
-def usable_cores() -> int:
-    """CPU cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def machine() -> str:
     """One line: CPU model, cores, OS and the numba version (the A* kernels' compiler)."""
     import numba

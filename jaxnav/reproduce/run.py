@@ -11,10 +11,11 @@ import sys
 import time
 from pathlib import Path
 
+from jaxnav.astar.planner import default_workers
 from jaxnav.reproduce import experiments as ex
 from jaxnav.reproduce import figures, report
 from jaxnav.reproduce.experiments import TIMING_COLUMN_MARKERS, ReproduceSizes, Seeds
-from jaxnav.reproduce.machine import cpu_model, load_average, usable_cores
+from jaxnav.reproduce.machine import cpu_model, load_average
 
 __all__ = ["CSV_FILES", "TIMING_COLUMN_MARKERS", "ReproduceSizes", "run_reproduce"]
 
@@ -73,7 +74,7 @@ def run_reproduce(out_dir, quick: bool = False, seed: int = 0, progress: bool = 
     out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("MPLBACKEND", "Agg")
     meta = {"machine": {"cpu": cpu_model(), "cores": os.cpu_count(),
-                        "usable_cores": usable_cores(), "system": platform.platform(),
+                        "usable_cores": default_workers(), "system": platform.platform(),
                         "load_average_start": load_average(), **_versions()},
             "quick": quick, "sizes": sz, "seeds": seeds, "overrides": dict(sizes)}
     log(f"{'quick' if quick else 'full'} run, seed {seed}, into {out}")

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxnav.errors import ConfigError
+from jaxnav.outputs import jsonable
 from jaxnav.sweep.config import PARAM_NAMES, read_toml
 from jaxnav.sweep.summary import Z95
 
@@ -429,21 +430,9 @@ def run_comparison(config_path, out_dir=None, *, resume: bool = False, quiet: bo
     }
     store.atomic_write_text(out / "comparison.csv", table.to_csv(index=False))
     store.atomic_write_text(out / "comparison.md", md)
-    store.atomic_write_json(out / "comparison.json", _jsonable(summary))
+    store.atomic_write_json(out / "comparison.json", jsonable(summary))
     return ComparisonResult(out_dir=out, table=table, markdown=md, summary=summary,
                             wall_s=wall, runs=runs)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def _markdown(table, cfg, ref, wall, config_path, out) -> str:
