@@ -27,7 +27,7 @@ bench: install
 	$(VENV)/bin/jaxnav bench dwa --json
 
 lint: install
-	$(VENV)/bin/ruff check jaxnav tests scripts
+	$(VENV)/bin/ruff check jaxnav tests experiments
 
 clean:
 	rm -rf $(OUT) .pytest_cache

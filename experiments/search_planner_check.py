@@ -32,7 +32,7 @@ bound; holds along a branch are not replayed). Every result, with its ``obstacle
 ``collision_at_fault``, is checked by :func:`jaxnav.verify.verify_episode` (``verified``).
 Not part of the library: a CPU NumPy loop, about 2-5 s per episode.
 
-    python scripts/search_planner_check.py "out/navigation/scenarios/*.json" --workers 2
+    python experiments/search_planner_check.py "out/navigation/scenarios/*.json" --workers 2
 """
 
 from __future__ import annotations

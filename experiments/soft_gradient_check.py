@@ -4,7 +4,7 @@ For one point of parameter space (default: the paper's weights), the derivative 
 objective (and of the progress shaping term) with respect to log alpha, log delta and log gamma
 over all training scenarios of a method comparison, with the standard error over the episodes:
 
-    python scripts/soft_gradient_check.py sweeps/compare_methods_time.toml \
+    python experiments/soft_gradient_check.py sweeps/compare_methods_time.toml \
         --temperature 0.02 --gradient-decay 0.95 --point 0.05,0.2,0.1
 
 ``--smooth SIGMA --samples K``: the derivative of the Gaussian-smoothed objective instead,

@@ -4,7 +4,7 @@ For every point of a finished grid sweep of a method comparison, the mean soft o
 (``jaxnav.sim.soft``, at the given temperatures) over the same training scenarios, against the
 mean hard objective of the sweep's own rows; prints Spearman rank correlations and writes a CSV.
 
-    python scripts/soft_rank_check.py sweeps/compare_methods_time.toml out/compare-time/grid \
+    python experiments/soft_rank_check.py sweeps/compare_methods_time.toml out/compare-time/grid \
         --temperatures 0.02,0.2 --csv out/rank.csv
 
 The grid method of the comparison TOML must be the one that wrote the store.

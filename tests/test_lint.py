@@ -13,5 +13,5 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_ruff_finds_nothing():
     pytest.importorskip("ruff")
     r = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "jaxnav", "tests",
-                        "scripts"], cwd=ROOT, capture_output=True, text=True, check=False)
+                        "experiments"], cwd=ROOT, capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -1,4 +1,4 @@
-"""The motion-law fit of the search-planner experiment (scripts/search_planner_check.py) against
+"""The motion-law fit of the search-planner experiment (experiments/search_planner_check.py) against
 the scenario's own motion law: what its findings in docs/measurements/navigation.md rest on."""
 
 import sys
@@ -9,7 +9,7 @@ import pytest
 
 from jaxnav.sim.scenario import ObstacleSpec
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 from search_planner_check import fit_motion  # noqa: E402
 
 

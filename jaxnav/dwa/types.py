@@ -80,7 +80,7 @@ class DWAParams(NamedTuple):
     @classmethod
     def default(cls, **overrides) -> DWAParams:
         """Our defaults: the paper's weights, margins and knobs chosen on warehouse scenarios
-        (``scripts/measure_navigation.py``)."""
+        (``docs/measurements/navigation.md``)."""
         values = dict(_DEFAULTS)
         unknown = set(overrides) - set(values)
         if unknown:

@@ -292,7 +292,7 @@ class SimData:
 def planned_episode_batch(cfg, safety_distance: float):
     """Every scenario of ``cfg`` that has a global path at ``safety_distance``, padded into one
     device :class:`jaxnav.sim.types.EpisodeBatch` (key nodes to a multiple of 8), for analyses
-    that run the soft episode over them (``scripts/soft_*_check.py``).
+    that run the soft episode over them (``experiments/soft_*_check.py``).
 
     Returns ``(batch, scenario_ids, prepared)``; the DWA configuration is
     ``prepared.data.configs[0]`` and the step limit ``prepared.data.max_steps``."""
