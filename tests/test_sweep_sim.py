@@ -112,8 +112,8 @@ def test_recycled_lanes_equal_simulate_in_the_given_order(tmp_path):
 
 
 def test_recent_worlds_keeps_the_last_added():
-    from jaxnav.sweep.evaluate import _RecentWorlds
-    d = _RecentWorlds(2)
+    from jaxnav.sim.driver import RecentWorlds
+    d = RecentWorlds(2)
     for k in "abc":
         d[k] = k.upper()
     assert list(d) == ["b", "c"] and d["c"] == "C"

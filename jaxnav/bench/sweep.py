@@ -91,7 +91,7 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
     ``devices``: host CPU devices to split the lanes over
     (:func:`jaxnav.sweep.runner.use_host_devices`; default ``JAXNAV_HOST_DEVICES`` or 1, what
     ``jaxnav sweep`` uses); only before JAX has started. ``lanes``: lanes per device (default
-    :data:`jaxnav.sweep.evaluate.DEFAULT_LANES`).
+    :data:`jaxnav.sim.driver.DEFAULT_LANES`).
     """
     from jaxnav.sweep.runner import use_host_devices
     if devices is None:
@@ -100,8 +100,9 @@ def run_sweep_bench(quick: bool = False, *, episodes: int | None = None,
     import jax
 
     from jaxnav.cache import cache_entries
+    from jaxnav.sim.driver import DEFAULT_LANES
     from jaxnav.sweep import run_sweep
-    from jaxnav.sweep.evaluate import DEFAULT_LANES, SimEvaluator
+    from jaxnav.sweep.evaluate import SimEvaluator
 
     cache_dir = jax.config.jax_compilation_cache_dir
     cache = {"dir": cache_dir, "entries_at_start": cache_entries(cache_dir)}

@@ -1,5 +1,5 @@
-"""The one adapter between the sweep driver and the simulator (the only module that touches
-``jaxnav.sim``, ``jaxnav.astar`` and ``jaxnav.maps`` internals).
+"""The sweep's adapter over the simulator: scenarios, cached global plans, and episodes run by
+:mod:`jaxnav.sim.driver` (all in one call, or recycled lanes over the local devices).
 
 An evaluator has four methods; the driver (:mod:`jaxnav.sweep.runner`) needs nothing else, so a
 stand-in (:class:`jaxnav.sweep.synthetic.SyntheticEvaluator`) can replace the simulator in tests:
@@ -16,8 +16,6 @@ stand-in (:class:`jaxnav.sweep.synthetic.SyntheticEvaluator`) can replace the si
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import hashlib
 import io
 import math
@@ -30,6 +28,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from jaxnav.errors import ConfigError
+from jaxnav.sim.driver import (
+    DEFAULT_LANE_BLOCK_STEPS,
+    DEFAULT_LANES,
+    run_fixed,
+    run_recycled,
+)
 
 
 @dataclass
@@ -312,206 +316,6 @@ def planned_episode_batch(cfg, safety_distance: float):
     return jax.tree.map(jnp.asarray, batch), ids, prepared
 
 
-@functools.lru_cache(maxsize=16)
-def _episode_runner(config, max_steps: int, options):
-    """Jitted: E episodes, each with its own parameters (leaves (E,)) and scenario."""
-    import jax
-
-    from jaxnav.sim.driver import run_episode
-
-    def run(params, batch):
-        return jax.vmap(lambda p, ep: run_episode(p, config, ep, max_steps, options,
-                                                  keep_trajectory=False))(params, batch)
-    return jax.jit(run)
-
-
-@functools.lru_cache(maxsize=16)
-def _lane_fns(config, max_steps: int, options, n_dev: int = 1):
-    """Jitted pieces of lane recycling, every leaf leading with the lane axis L:
-
-    - ``advance(params, batch, carry, fresh)``: lanes where ``fresh`` (bool ``(L,)``) start
-      their episode (``init_carry``, t = 0), then every lane runs one block of
-      ``options.block_steps`` control steps;
-    - ``finish(params, batch, carry)``: the episode outputs;
-    - ``admit(params, batch, lane, valid, new_params, new_rows)``: rows ``new_rows`` (leaves
-      ``(S, ...)``) into lanes ``lane`` (int32 ``(S,)``) where ``valid`` (bool ``(S,)``); the
-      other slots change nothing.
-
-    With ``n_dev`` > 1 local devices each function is a ``shard_map`` over them: every device
-    steps its own L / n_dev lanes with the program a single device runs for that many, and
-    ``lane`` indexes the device's own lanes (``S / n_dev`` slots per device). The lane state is
-    donated: it is updated in place, so that a block moves only the admitted rows from the
-    host, never the whole lane batch.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    from jaxnav.sim import step as sim_step_mod
-    finish_one = sim_step_mod.finish_episode
-
-    def advance(params, batch, carry, fresh):
-        def one(p, e, c, new):
-            c = jax.tree.map(lambda a, b: jnp.where(new, a, b),
-                             sim_step_mod.init_carry(p, config, e), c)
-
-            def body(c, _):
-                c, _ = sim_step_mod.sim_step(p, config, e, c, max_steps, options)
-                return c, None
-            return jax.lax.scan(body, c, None, length=options.block_steps)[0]
-        return jax.vmap(one)(params, batch, carry, fresh)
-
-    def finish(params, batch, carry):
-        return jax.vmap(lambda p, e, c: finish_one(p, config, e, c, options, None, None))(
-            params, batch, carry)
-
-    def admit(params, batch, lane, valid, new_params, new_rows):
-        # slots not `valid` point past the lanes and are dropped: no read of the lanes they
-        # would have kept (a gather + select + scatter moved half as much again)
-        at = jnp.where(valid, lane, jax.tree.leaves(params)[0].shape[0])
-
-        def put(a, b):
-            return a.at[at].set(b.astype(a.dtype), mode="drop")
-        return jax.tree.map(put, params, new_params), jax.tree.map(put, batch, new_rows)
-
-    if n_dev > 1:
-        from jax.sharding import Mesh, PartitionSpec
-        mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
-        spec = PartitionSpec("lanes")
-
-        def per_device(f):
-            return jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec)
-        advance, finish, admit = (per_device(f) for f in (advance, finish, admit))
-    return (jax.jit(advance, donate_argnums=2), jax.jit(finish),
-            jax.jit(admit, donate_argnums=(0, 1)))
-
-
-def _empty_carry(config, lane_params, lane_batch):
-    """Carries of the right shapes with every lane done (on the host; nothing compiles)."""
-    import jax
-
-    from jaxnav.sim import step as sim_step_mod
-    shapes = jax.eval_shape(jax.vmap(lambda p, e: sim_step_mod.init_carry(p, config, e)),
-                            lane_params, lane_batch)
-    carry = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-    return carry._replace(done=np.ones(carry.done.shape, bool))
-
-
-#: Maps whose DWA world (about 2 MB for a 24 x 24 m map) the lane runner's row builder keeps.
-WORLD_CACHE_MAPS = 32
-
-
-class _RecentWorlds(dict):
-    """A dict that keeps its ``size`` most recently added entries (first in, first out)."""
-
-    def __init__(self, size: int):
-        super().__init__()
-        self.size = int(size)
-
-    def __setitem__(self, key, value):
-        super().__setitem__(key, value)
-        while len(self) > self.size:
-            del self[next(iter(self))]
-
-
-class _Rows:
-    """Episode rows (:func:`jaxnav.sim.batching.batch_scenarios`, one per episode) built ahead in a
-    background thread, ``block`` episodes at a time, at most ``ahead`` episodes ahead of use:
-    building a row (the DWA's distance field at its subdivision) costs about as much as a few
-    control steps of every lane, and overlaps with the simulation this way. Host memory holds
-    the rows in flight only, never the whole group's."""
-
-    def __init__(self, scns, kns, config, shapes, block: int, ahead: int):
-        from concurrent.futures import ThreadPoolExecutor
-        self.args = (scns, kns, config, shapes)
-        self.block = max(1, int(block))
-        self.g = len(scns)
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxnav-rows")
-        self.futures: dict = {}
-        self.ahead = max(self.block, int(ahead))
-        self.submitted = 0  # blocks submitted
-        self.cur, self.cur_b = None, -1
-        self.build_s = 0.0  # s spent building rows (in the thread)
-        # the last maps' DWA worlds: a sweep's points run each scenario again, and the lanes
-        # admit a scenario's episodes one after the other (sorted by time limit); `scns` keeps
-        # the grids alive, which the cache's identity keys need
-        self.worlds = _RecentWorlds(WORLD_CACHE_MAPS)
-
-    def _build(self, b):
-        from jaxnav.sim.batching import batch_scenarios
-        scns, kns, config, shapes = self.args
-        lo, hi = b * self.block, min((b + 1) * self.block, self.g)
-        t0 = time.perf_counter()
-        try:
-            return batch_scenarios(scns[lo:hi], kns[lo:hi], config, shapes=shapes,
-                                   world_cache=self.worlds)
-        finally:
-            self.build_s += time.perf_counter() - t0
-
-    def take(self, lo: int, k: int):
-        """Rows of episodes ``lo .. lo + k - 1`` (NumPy leaves ``(k, ...)``); ask in order."""
-        import jax
-        parts = []
-        while k > 0:
-            b, off = divmod(lo, self.block)
-            if b != self.cur_b:
-                last = min(-(-self.g // self.block), (lo + self.ahead) // self.block + 1)
-                while self.submitted < last:
-                    self.futures[self.submitted] = self.pool.submit(self._build, self.submitted)
-                    self.submitted += 1
-                self.cur, self.cur_b = self.futures.pop(b).result(), b
-            n = min(k, self.cur.start.shape[0] - off)
-            parts.append(jax.tree.map(lambda x, off=off, n=n: np.asarray(x)[off:off + n],
-                                      self.cur))
-            lo, k = lo + n, k - n
-        return parts[0] if len(parts) == 1 else jax.tree.map(
-            lambda *xs: np.concatenate(xs), *parts)
-
-    def close(self):
-        for f in self.futures.values():
-            f.cancel()
-        self.pool.shutdown(wait=True)
-
-
-class _CompileAhead:
-    """``fn.lower(*args).compile()`` of a jitted ``fn``: lowered here, in the caller's thread
-    (so that the caller's JAX settings and contexts apply, and no argument is read from another
-    thread), then compiled, or loaded from the persistent cache, in a background thread while
-    the caller does other work. ``result()`` waits and returns the compiled program, which
-    takes arguments of ``args``' shapes and shardings and donates what ``fn`` donates."""
-
-    def __init__(self, fn, *args):
-        from concurrent.futures import ThreadPoolExecutor
-        lowered = fn.lower(*args)
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxnav-compile")
-        self.future = self.pool.submit(lowered.compile)
-
-    def result(self):
-        return self.future.result()
-
-    def close(self):
-        self.pool.shutdown(wait=True)
-
-
-def _shard(tree):
-    """Place a pytree whose leaves all lead with the episode axis over the local devices."""
-    import jax
-    devs = jax.local_devices()
-    if len(devs) == 1:
-        return jax.device_put(tree)
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-    mesh = Mesh(np.array(devs), ("lanes",))
-    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("lanes")))
-
-
-def _pad_index(n: int, multiple: int) -> np.ndarray:
-    size = -(-n // multiple) * multiple
-    return np.concatenate([np.arange(n), np.full(size - n, n - 1)]).astype(np.int64)
-
-
-#: Lanes of the recycling runner (episodes stepped together) and control steps per block.
-DEFAULT_LANES = 64
-DEFAULT_LANE_BLOCK_STEPS = 50
-
 #: Most episodes per call of the replanning runner (:meth:`SimEvaluator._run_replanning`).
 REPLAN_CHUNK = 64
 
@@ -540,8 +344,9 @@ class SimEvaluator:
       runner, one call per parameter point.
     - Every other episode takes a lane: ``lanes`` per local JAX device step together in blocks
       of ``block_steps`` control steps (``sim_step``, vmapped); after each block the lanes whose
-      episode ended take the next ones (:meth:`_run_recycled`). Each lane's episode is computed
-      as if alone, so its row does not depend on the other episodes of the chunk.
+      episode ended take the next ones (:func:`jaxnav.sim.driver.run_recycled`). Each lane's
+      episode is computed as if alone, so its row does not depend on the other episodes of the
+      chunk.
     - An episode whose planner finds no path is not simulated: reason ``no_path``, travel time
       and path length 0, clearance at the start, as ``jaxnav.sim.simulate`` reports it.
     """
@@ -673,11 +478,12 @@ class SimEvaluator:
                 shapes = dict(data.shapes, key_nodes=pad_key_nodes(m))
                 p_all = {k: np.asarray(params[k], np.float64)[idx] for k in DWAParams._fields}
                 if self.lanes:
-                    res = self._run_recycled(config, data.max_steps, options, scns, kns,
-                                             shapes, p_all, n, n_dev)
+                    res = run_recycled(config, data.max_steps, options, scns, kns, shapes,
+                                       p_all, n, n_dev, lanes=self.lanes,
+                                       block_steps=self.block_steps, timings=self.timings)
                 else:
-                    res = self._run_fixed(config, data.max_steps, options, scns, kns, shapes,
-                                          p_all, n, n_dev)
+                    res = run_fixed(config, data.max_steps, options, scns, kns, shapes, p_all,
+                                    n, n_dev)
             reason = np.asarray(res.reason)
             out["success"][idx] = res.success
             out["collision"][idx] = res.collision
@@ -709,139 +515,6 @@ class SimEvaluator:
         res, _ = run_planned(scns + [scns[-1]] * pad, kns + [kns[-1]] * pad, p, config,
                              planner, chunk_size=size)
         return jax.tree.map(lambda x: np.asarray(x)[:g], res)
-
-    def _run_fixed(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
-        """All episodes of the group in one vmapped call (lanes run until the longest ends)."""
-        import jax
-
-        from jaxnav.sim.batching import batch_scenarios
-        g = len(scns)
-        # pad to the whole call's size (a multiple of the device count): every full chunk
-        # shares one compilation whatever its no-path count
-        pad = np.concatenate([np.arange(g), np.full(_pad_index(n, n_dev).size - g, g - 1)])
-        batch = batch_scenarios([scns[j] for j in pad], [kns[j] for j in pad], config,
-                                shapes=shapes)
-        run = _episode_runner(config, max_steps, options)
-        res = run(*_shard((_params_tree(p_all, pad), batch)))
-        return jax.tree.map(lambda x: np.asarray(x)[:g], res)
-
-    def _run_recycled(self, config, max_steps, options, scns, kns, shapes, p_all, n, n_dev):
-        """Lane recycling: L lanes step in blocks of ``options.block_steps``; after each block
-        the lanes whose episode ended take the next episodes of the group. Each lane's episode
-        is computed as if alone (vmap), so the outputs equal :meth:`_run_fixed`'s, at the cost
-        of about the mean episode length instead of the longest per batch.
-
-        The lane state (rows, parameters, carries) stays on the device(s); per block only the
-        admitted episodes' rows go there (``admit`` slots at a time, built ahead in a thread by
-        :class:`_Rows`) and the done flags come back."""
-        import jax
-
-        from jaxnav.sim.batching import batch_scenarios
-        g = len(scns)
-        # Longest first (by time limit, which grows with the route): the lanes then run out of
-        # work together instead of waiting for one long episode admitted last. Each episode's
-        # outcome does not depend on its lane or turn; results go back in the given order.
-        order = np.argsort([-float(s.time_limit) for s in scns], kind="stable")
-        scns = [scns[i] for i in order]
-        kns = [kns[i] for i in order]
-        # float32 on the host once: an admission then gathers its rows' parameters in NumPy
-        p_all = {k: np.asarray(v)[order].astype(np.float32) for k, v in p_all.items()}
-        # lanes per device depend on the call's size only (one compilation per chunk size);
-        # each device runs the program one device runs for that many lanes
-        per_dev = int(min(self.lanes, -(-n // n_dev)))
-        lanes = per_dev * n_dev
-        slots = max(1, per_dev // 8)  # admissions per device and call
-        block = self.block_steps or options.block_steps
-        opts = dataclasses.replace(options, block_steps=int(block))
-        advance, finish, admit = _lane_fns(config, max_steps, opts, n_dev)
-        # lane state: shapes from one row, values from admissions (all lanes start done)
-        row0 = batch_scenarios(scns[:1], kns[:1], config, shapes=shapes)
-        lane_batch = _shard(jax.tree.map(  # NumPy broadcast: no XLA program per leaf
-            lambda x: np.ascontiguousarray(np.broadcast_to(x, (lanes,) + x.shape[1:])), row0))
-        lane_p = _shard(_params_tree({k: np.repeat(v[:1], lanes) for k, v in p_all.items()}))
-        carry = _shard(_empty_carry(config, lane_p, lane_batch))
-        del row0
-        lane_ep = np.full(lanes, -1, np.int64)
-        rows = _Rows(scns, kns, config, shapes, slots * n_dev, ahead=2 * slots * n_dev)
-        # the block program compiles (or loads from the persistent cache) in a thread while
-        # the first admissions fill the lanes: their rows and `admit` do not need it
-        compiling = _CompileAhead(advance, lane_p, lane_batch, carry, np.zeros(lanes, bool))
-        ended_ids, ended_outs = [], []  # per finished block: its episodes and their outputs
-        nxt = 0  # next episode to admit
-        first = True
-        try:
-            while True:
-                fresh = np.zeros(lanes, bool)
-                while nxt < g:
-                    # up to `slots` free lanes per device, episodes in order
-                    lane_to, valid = np.zeros((n_dev, slots), np.int64), np.zeros(
-                        (n_dev, slots), bool)
-                    chosen = []
-                    for d in range(n_dev):
-                        own = np.flatnonzero(lane_ep[d * per_dev:(d + 1) * per_dev] < 0)
-                        k = int(min(len(own), slots, g - nxt - len(chosen)))
-                        busy = np.setdiff1d(np.arange(per_dev), own[:k])
-                        # unused slots point at a lane admitted nothing now (written back as is)
-                        lane_to[d] = np.concatenate([own[:k], np.full(slots - k, busy[0] if len(
-                            busy) else 0)])
-                        valid[d, :k] = True
-                        chosen += [d * per_dev + j for j in own[:k]]
-                    if not chosen:
-                        break
-                    got = rows.take(nxt, len(chosen))
-                    src = np.zeros((n_dev, slots), np.int64)
-                    src[valid] = np.arange(len(chosen))
-                    src = src.reshape(-1)
-                    new_rows = jax.tree.map(lambda x, src=src: np.asarray(x)[src], got)
-                    new_p = _params_tree(p_all, nxt + src)
-                    lane_p, lane_batch = admit(lane_p, lane_batch,
-                                               lane_to.reshape(-1).astype(np.int32),
-                                               valid.reshape(-1), new_p, new_rows)
-                    chosen = np.asarray(chosen)
-                    lane_ep[chosen] = np.arange(nxt, nxt + len(chosen))
-                    fresh[chosen] = True
-                    nxt += len(chosen)
-                if (lane_ep < 0).all():
-                    break
-                t_block = time.perf_counter()
-                if first:
-                    advance = compiling.result()  # the same program, called as jit calls it
-                carry = advance(lane_p, lane_batch, carry, fresh)
-                done = np.asarray(carry.done) | (np.asarray(carry.k) >= max_steps)
-                self.timings["first_block" if first else "blocks"] += (time.perf_counter()
-                                                                       - t_block)
-                first = False
-                ended = done & (lane_ep >= 0)
-                if ended.any():
-                    t_fin = time.perf_counter()
-                    lanes_ended = np.flatnonzero(ended)
-                    outs = finish(lane_p, lane_batch, carry)
-                    ended_outs.append(jax.tree.map(lambda x: np.asarray(x)[lanes_ended], outs))
-                    ended_ids.append(lane_ep[lanes_ended].copy())
-                    self.timings["finish"] += time.perf_counter() - t_fin
-                    lane_ep[ended] = -1
-        finally:
-            try:
-                compiling.close()
-            finally:
-                rows.close()
-                self.timings["rows"] += rows.build_s
-        # row r of the concatenation is episode ids[r] of the sorted order; back to the given one
-        ids = np.concatenate(ended_ids)
-        at = np.empty(g, np.int64)
-        at[ids] = np.arange(g)
-        take = at[np.argsort(order, kind="stable")]  # sorted position of each given episode
-        return jax.tree.map(lambda *xs: np.concatenate(xs)[take], *ended_outs)
-
-
-def _params_tree(p: dict, idx=None):
-    """DWAParams of rows ``idx`` of ``p`` (all rows: None) as NumPy float32 leaves: the caller
-    places them (:func:`_shard`) or a jitted function takes them as they are, with no device
-    transfer per field."""
-    from jaxnav.dwa.types import DWAParams
-    return DWAParams(**{k: np.asarray(p[k] if idx is None else p[k][idx], np.float32)
-                        for k in DWAParams._fields})
-
 
 def _empty_metrics(n: int) -> dict:
     b = lambda: np.zeros(n, bool)
