@@ -17,7 +17,7 @@ exact track identifies a weave from half a second of it). Collisions and the goa
 by the true motion at every control time (the simulator's rules, exact static distance);
 successes are rechecked by ``jaxnav verify``.
 
-Route agents (the traffic family, DESIGN section 4) move as the simulator moves them
+Route agents (the traffic family) move as the simulator moves them
 (:class:`TrueObstacles`): each walks its polyline from ``appear_at``, a reactive one holding for
 a control step when the robot, at the start of that step, is close ahead of it -- the rule
 replayed against the robot's actual trajectory. The robot senses a route agent only in line of
@@ -25,7 +25,7 @@ sight (``jaxnav.sim.sensing.line_of_sight_numpy``; the older kinds, which may cr
 range alone, as before), and predicts it at its momentary position and velocity (zero when it
 held over the last step). The collision judge uses the true motion (holds included) at every
 control time and at ``--judge-substeps`` points between (the robot along its arc, the agents
-along their routes; the simulator sweeps each step); ``collision_at_fault`` is DESIGN's (the
+along their routes; the simulator sweeps each step); ``collision_at_fault`` is the result format's (the
 map always; an obstacle when the robot moved faster than 0.05 m/s at the start of the step).
 ``--oracle all`` plans with every obstacle's true future as if it held no further (an upper
 bound; holds along a branch are not replayed). Every result, with its ``obstacles`` rows and
@@ -60,7 +60,7 @@ class TrueObstacles:
     until that arc length reaches its end (less 0.1 mm) -- the tolerances of
     :func:`jaxnav.sim.obstacles.obstacles_present`. A reactive one holds for the step starting
     at ``t`` iff the robot centre then is within ``radius + robot radius + yield_gap`` of it and
-    ahead of it along its segment (:meth:`step`, DESIGN section 4). Its velocity is ``speed``
+    ahead of it along its segment (:meth:`step`, the yield rule). Its velocity is ``speed``
     along its segment while it walks, zero when it held over the last step, before it appears
     and at its end (:func:`jaxnav.sim.obstacles.obstacle_velocities`).
     """
@@ -327,7 +327,7 @@ def run_episode(path: str, horizon_s: float, beam: int, macro: int, obstacle_mar
 
 
 #: m/s: a collision counts as the robot's fault when it was moving faster than this at the
-#: start of the step of first contact (DESIGN section 4; a wall contact always counts).
+#: start of the step of first contact (the result format; a wall contact always counts).
 AT_FAULT_SPEED = 0.05
 
 

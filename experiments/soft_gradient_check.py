@@ -12,7 +12,7 @@ over all training scenarios of a method comparison, with the standard error over
 own (the pathwise estimate), to see whether smoothing at the scale of a useful parameter change
 gives a derivative that the episodes' noise does not drown.
 
-Results of session 7 are in docs/measurements/compare_methods.md. The scenarios and paths are
+Results are in docs/measurements/compare_methods.md. The scenarios and paths are
 the comparison grid method's (its D).
 """
 

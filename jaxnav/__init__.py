@@ -1,7 +1,7 @@
 """jaxnav: JAX-vectorised batch planning for AGV navigation parameter sweeps.
 
 Data flow: maps -> Grid -> global planner (CPU A*) -> key nodes -> episode simulator (JAX DWA)
--> sweep driver -> results store. See README.md and DESIGN.md.
+-> sweep driver -> results store. See README.md and docs/architecture.md.
 """
 
 from jaxnav.astar import AStarConfig, PlanResult, plan, plan_many

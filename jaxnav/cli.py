@@ -51,7 +51,7 @@ def _astar_config(name: str, safety_distance: float | None):
 
 
 def plan_summary(res) -> dict:
-    """The JSON view of a PlanResult (DESIGN §5 fields)."""
+    """The JSON view of a PlanResult (its public fields)."""
     return {
         "found": bool(res.found),
         "length": res.length, "raw_length": res.raw_length, "expanded": res.expanded,

@@ -1,8 +1,8 @@
 """Low-level 2-D geometry shared by the global planner, the metrics and the local planner.
 
-All coordinates are world metres in the ``(x, y)`` frame of DESIGN §2 (cell ``(x, y)`` covers
-``[x*res, (x+1)*res) × [y*res, (y+1)*res)``). Everything outside the map counts as blocked (the
-border is a wall), as in :class:`jaxnav.grid.Grid`.
+All coordinates are world metres in the ``(x, y)`` frame of ``docs/architecture.md`` (cell ``(x,
+y)`` covers ``[x*res, (x+1)*res) × [y*res, (y+1)*res)``). Everything outside the map counts as
+blocked (the border is a wall), as in :class:`jaxnav.grid.Grid`.
 
 Two obstacle models are offered, because the paper and the metrics use different ones:
 

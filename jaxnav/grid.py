@@ -1,7 +1,7 @@
 """The occupancy grid every stage of jaxnav works on.
 
-Conventions (DESIGN §2): cells are ``(x, y)`` = (column, row), arrays are indexed ``occ[y, x]``,
-row 0 is the first line of a map file. Cell ``(x, y)`` covers ``[x*res, (x+1)*res) ×
+Conventions (``docs/architecture.md``): cells are ``(x, y)`` = (column, row), arrays are indexed
+``occ[y, x]``, row 0 is the first line of a map file. Cell ``(x, y)`` covers ``[x*res, (x+1)*res) ×
 [y*res, (y+1)*res)`` in world metres; its centre is ``((x+0.5)*res, (y+0.5)*res)``. Everything
 outside the map counts as blocked: the map border is a wall.
 """

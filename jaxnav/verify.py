@@ -1,9 +1,10 @@
 """An outside check of episode results: recompute what a result claims from its printed trajectory.
 
-DESIGN §4 promises that "an outside checker recomputes clearance, goal distance, kinematics and
-the reactive agents' motion" from an episode result. This module is that checker. It is
+The result format promises that an outside checker can recompute clearance, goal distance,
+kinematics and the reactive agents' motion from an episode result. This module is that checker.
+It is
 deliberately independent of the simulator: it reads the scenario file and the result JSON itself
-and uses only NumPy and the formulas of DESIGN §2-4 (map characters, obstacle motion laws, the
+and uses only NumPy and the formulas of the formats (map characters, obstacle motion laws, the
 route agents' yield rule, the unicycle), never ``jaxnav.sim`` or ``jaxnav.dwa``, so that a bug
 there cannot hide here.
 
@@ -15,7 +16,7 @@ For every result it checks
   previous one under the control printed on its row (row ``k+1`` holds the control applied over
   ``[t_k, t_{k+1}]``);
 - **obstacles**: linear, sinusoidal and static ones follow their motion laws; route agents are
-  replayed from the printed robot centres by DESIGN §4's rule (arc length ``speed (t -
+  replayed from the printed robot centres by the format's rule (arc length ``speed (t -
   appear_at - held)``, a reactive one holding while the robot is close ahead of it). The result's
   ``obstacles`` (per row, per obstacle ``[x, y]`` or null while absent) must match within
   ``Tolerances.obstacle``; a borderline decision (within the margins of :class:`Tolerances`)
@@ -70,9 +71,9 @@ import numpy as np
 
 from jaxnav.errors import JaxnavError
 
-#: MovingAI map characters a robot may stand on (everything else is blocked), DESIGN §4.
+#: MovingAI map characters a robot may stand on (everything else is blocked).
 PASSABLE = frozenset(".GS")
-#: Robot defaults when the scenario has no ``robot`` block (DESIGN §3: the paper's limits).
+#: Robot defaults when the scenario has no ``robot`` block (the paper's limits).
 ROBOT_DEFAULTS = dict(radius=0.3, v_max=1.0, v_min=0.0, omega_max=math.radians(20.0), a_max=0.2,
                       alpha_max=math.radians(50.0))
 #: The most points ``substeps`` may check between two trajectory rows (0: the rows only).
@@ -143,7 +144,7 @@ class _World:
     res: float  # m per cell
     start: np.ndarray  # (3,) x m, y m, theta rad
     goal: np.ndarray  # (2,) m
-    obstacles: list  # checked dicts (DESIGN §4, see _obstacle): numbers as floats/arrays
+    obstacles: list  # checked dicts (see _obstacle): numbers as floats/arrays
     time_limit: float  # s
     robot: dict  # ROBOT_DEFAULTS with the scenario's overrides
     goal_tolerance: float | None
@@ -204,10 +205,10 @@ def _point(x, field: str) -> np.ndarray:
     return np.array([_number(c, f"{field}[{i}]") for i, c in enumerate(x)])
 
 
-#: Obstacle kinds of DESIGN §4 and what a route agent does at its last waypoint.
+#: Obstacle kinds of the scenario format and what a route agent does at its last waypoint.
 OBSTACLE_KINDS = ("linear", "sinusoidal", "static", "route")
 AT_END = ("stay", "vanish")
-#: m: a reactive route agent's ``yield_gap`` when the scenario gives none (DESIGN §4).
+#: m: a reactive route agent's ``yield_gap`` when the scenario gives none.
 DEFAULT_YIELD_GAP = 1.0
 
 
@@ -271,7 +272,7 @@ class _Route:
 
 
 def _obstacle(o, field: str) -> dict:
-    """A checked copy of an obstacle (DESIGN §4): a known kind, finite numbers."""
+    """A checked copy of an obstacle: a known kind, finite numbers."""
     if not isinstance(o, dict):
         raise _Bad(field, f"expected an object, got {_show(o)}")
     kind = o.get("kind")
@@ -350,7 +351,7 @@ def _load_world(path: Path, doc: dict | None = None) -> _World:
 
 
 def _obstacle_centres(o: dict, t: np.ndarray) -> np.ndarray:
-    """(len(t), 2) m: DESIGN §4's motion laws (linear, sinusoidal, static; route agents are
+    """(len(t), 2) m: the format's motion laws (linear, sinusoidal, static; route agents are
     replayed by :func:`_replay_route`)."""
     p0, v, kind = o["position"], o["velocity"], o["kind"]
     if kind == "static":
@@ -441,7 +442,7 @@ def _place_by_law(o: dict, t: np.ndarray, printed: np.ndarray | None, tol) -> _P
 
 def _replay_route(o: dict, t: np.ndarray, xy: np.ndarray, robot_radius: float, step: float,
                   printed: np.ndarray | None, tol) -> _Placed:
-    """A route agent at the rows, replayed by DESIGN §4's rule from the printed robot centres
+    """A route agent at the rows, replayed by the format's rule from the printed robot centres
     ``xy`` (N, 2), ``step`` s per row; with ``printed`` ((N, 2), NaN while absent) the rows
     where it disagrees.
 
@@ -894,7 +895,7 @@ def _printed_obstacles(claim: _Claim, n_rows: int, n_obstacles: int, problems: l
 
 
 #: m/s: a collision counts as the robot's fault when it was moving faster than this at the
-#: start of the step of first contact (DESIGN §4).
+#: start of the step of first contact.
 AT_FAULT_SPEED = 0.05
 
 

@@ -15,7 +15,7 @@ from jaxnav.sim.examples import room_scenarios
 from jaxnav.sim.scenario import Scenario, save_scenario
 
 SMALL = DWAConfig.improved(n_v=5, n_omega=7)  # fewer DWA candidates: quicker to compile
-DESIGN_KEYS = {"scenario", "planner", "success", "collision", "reason", "travel_time",
+RESULT_KEYS = {"scenario", "planner", "success", "collision", "reason", "travel_time",
                "path_length", "min_clearance", "steps", "robot_radius", "goal_tolerance",
                "compute_time_s", "global_path", "key_nodes", "trajectory"}
 
@@ -51,7 +51,7 @@ def test_result_format(results, scenarios, planner):
     res = results[planner]
     assert len(res) == len(scenarios)
     for r, s in zip(res, scenarios):
-        assert DESIGN_KEYS <= set(r), DESIGN_KEYS - set(r)
+        assert RESULT_KEYS <= set(r), RESULT_KEYS - set(r)
         json.dumps(r, allow_nan=False)
         assert r["planner"] == planner and r["scenario"] == s.name
         assert r["reason"] in ("goal", "collision", "timeout", "no_path")
@@ -105,4 +105,4 @@ def test_cli_simulate_rrt_dwa(tmp_path, capsys, scenarios):
     path = save_scenario(scenarios[0].with_(obstacles=(), time_limit=3.0), tmp_path / "s.json")
     assert main(["simulate", str(path), "--planner", "rrt-dwa", "--json"]) == 0
     out = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.strip()]
-    assert len(out) == 1 and out[0]["planner"] == "rrt-dwa" and DESIGN_KEYS <= set(out[0])
+    assert len(out) == 1 and out[0]["planner"] == "rrt-dwa" and RESULT_KEYS <= set(out[0])

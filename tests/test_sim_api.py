@@ -1,4 +1,4 @@
-"""simulate(): planning + batched episodes, result format (DESIGN §4), planners, overrides."""
+"""simulate(): planning + batched episodes, result format, planners, overrides."""
 
 import json
 import math
@@ -15,7 +15,7 @@ from jaxnav.sim.examples import corridor
 from jaxnav.sim.scenario import ObstacleSpec, Scenario, save_scenario
 
 SMALL = DWAConfig.improved(n_v=5, n_omega=7)
-DESIGN_KEYS = {"scenario", "planner", "success", "collision", "reason", "travel_time",
+RESULT_KEYS = {"scenario", "planner", "success", "collision", "reason", "travel_time",
                "path_length", "min_clearance", "steps", "robot_radius", "goal_tolerance",
                "compute_time_s", "global_path", "key_nodes", "trajectory"}
 
@@ -41,7 +41,7 @@ def test_result_keys_and_json(results):
     _, res = results
     assert [r["scenario"] for r in res] == ["free", "walled", "small-robot"]
     for r in res:
-        assert DESIGN_KEYS <= set(r), DESIGN_KEYS - set(r)
+        assert RESULT_KEYS <= set(r), RESULT_KEYS - set(r)
         assert {"stuck", "cumulative_abs_domega", "cumulative_abs_dheading", "plan_length",
                 "plan_time_s"} <= set(r)
         assert r["planner"] == "improved"

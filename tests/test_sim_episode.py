@@ -250,7 +250,7 @@ def squares_distance(occ, res, x, y):
 
 
 def obstacle_at(o, t):
-    """The DESIGN §4 motion laws, written out again."""
+    """The scenario format's motion laws, written out again."""
     px, py = o.position
     vx, vy = o.velocity if o.kind != "static" else (0.0, 0.0)
     x, y = px + vx * t, py + vy * t

@@ -116,7 +116,7 @@ def test_summary_and_best_against_pandas(reference):
     assert best["objective"] == pytest.approx(s.loc[i, "objective_mean"])
     assert best["episodes_evaluated"] == 30
     assert set(best["params"]) == set(PARAM_NAMES)
-    # the lead's --params loader reads it back
+    # the --params loader reads it back
     p = load_params_file(res.out_dir / "best.json").to_dict()
     for k in PARAM_NAMES:
         assert p[k] == pytest.approx(best["params"][k], rel=1e-6)
@@ -270,7 +270,7 @@ def test_cli_exit_codes_in_a_subprocess(tmp_path):
 
 
 def test_sweep_bench_reports_throughput_memory_and_its_profile(tmp_path):
-    """`jaxnav bench sweep`'s result on a tiny run: the keys DESIGN §7 and the README quote, and
+    """`jaxnav bench sweep`'s result on a tiny run: the keys the README quotes, and
     a profile whose parts are real times (the numbers themselves are measured, not asserted)."""
     pytest.importorskip("pyarrow")
     from jaxnav.bench.sweep import run_sweep_bench

@@ -1,6 +1,6 @@
 """`AStarConfig`: which of the paper's improvements (section II) the global planner applies.
 
-Each improvement is a switch of its own so that ablations can be run (DESIGN §3):
+Each improvement is a switch of its own so that ablations can be run:
 
 ===================  ==========================================================================
 improvement          field(s)

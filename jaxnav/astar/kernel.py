@@ -2,8 +2,8 @@
 
 Graph: 8-connected grid, straight step 1 cell, diagonal step sqrt 2 cells (the caller scales by the
 resolution). Directions ``k = 0..7`` are ``(dx, dy)`` = E, SE, S, SW, W, NW, N, NE, i.e. heading
-``k * 45 deg`` from +x towards +y (DESIGN §2). The occupancy is padded with a ring of blocked cells
-so that neighbour tests need no bounds checks.
+``k * 45 deg`` from +x towards +y (the conventions of ``docs/architecture.md``). The occupancy is
+padded with a ring of blocked cells so that neighbour tests need no bounds checks.
 
 Search:
 

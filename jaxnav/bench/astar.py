@@ -1,4 +1,4 @@
-"""`jaxnav bench astar`: the global planner measured side by side (DESIGN §7).
+"""`jaxnav bench astar`: the global planner measured side by side.
 
 One run measures, on the same machine and the same queries:
 
@@ -20,7 +20,7 @@ One run measures, on the same machine and the same queries:
   1024x1024 map at 25 %, against the same process without the query.
 
 Note: pyastar2d solves a different problem (every move costs 1, Chebyshev heuristic); ours uses the
-DESIGN's graph (diagonal sqrt 2) and the paper's Euclidean heuristic, which is weaker there, so
+jaxnav's graph (diagonal sqrt 2) and the paper's Euclidean heuristic, which is weaker there, so
 traditional A* expands more nodes than pyastar2d pops. Quote ratios with the machine named.
 """
 

@@ -1,4 +1,4 @@
-"""`jaxnav bench dwa`: throughput of the standard DWA step (DESIGN §7), JAX against plain NumPy.
+"""`jaxnav bench dwa`: throughput of the standard DWA step, JAX against plain NumPy.
 
 The standard step: 11 v x 21 omega = 231 candidates, 30-step horizon at dt 0.1 s, 4 dynamic
 obstacles, a 24 x 24 m rack-like map (96 x 96 cells at 0.25 m). The JAX step is jitted once and

@@ -1,4 +1,4 @@
-"""``jaxnav bench sweep``: end-to-end sweep throughput and peak memory (DESIGN §7).
+"""``jaxnav bench sweep``: end-to-end sweep throughput and peak memory.
 
 Runs :func:`jaxnav.sweep.run_sweep` on standard 24 x 24 m warehouse scenarios with the paper's
 default parameters, into a temporary folder: the ``warehouse`` family (the generator's defaults:

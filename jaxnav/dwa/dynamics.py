@@ -12,8 +12,9 @@ phi) - sin(theta))`` but has no division by ``omega``: ``sinc`` is evaluated by 
 near ``u = 0`` and guarded with the "double where" so that values *and* gradients are finite for
 ``omega = 0`` and for tiny ``omega`` (the gradient-tuning code differentiates through it).
 
-Headings follow DESIGN §2 (radians from +x towards +y, y down the map rows) and are wrapped to
-``(-pi, pi]``. Everything is float32 and written for one robot; ``vmap`` at the call site.
+Headings follow the conventions of ``docs/architecture.md`` (radians from +x towards +y, y down the
+map rows) and are wrapped to ``(-pi, pi]``. Everything is float32 and written for one robot;
+``vmap`` at the call site.
 """
 
 from __future__ import annotations

@@ -143,7 +143,7 @@ class DWAConfig:
     """Static DWA configuration: shapes, limits and the variant's switches. Hashable.
 
     Limits default to the paper's (section IV.B): v_max 1.0 m/s, omega_max 20 deg/s,
-    a_max 0.2 m/s^2, angular acceleration 50 deg/s^2. The standard step (DESIGN §7) is
+    a_max 0.2 m/s^2, angular acceleration 50 deg/s^2. The standard step (``jaxnav bench dwa``) is
     11 v x 21 omega = 231 candidates over a 30-step horizon at dt 0.1 s.
     """
 

@@ -1,7 +1,8 @@
 """Map and scenario files: MovingAI ``.map``/``.scen``, ROS map_server YAML + PGM/PNG, ``.npy``.
 
 Every malformed input raises :class:`jaxnav.errors.MapFormatError` naming the file and the field or
-line at fault. Conventions (DESIGN §2): image/array row 0 is map row ``y = 0``; cells are ``(x, y)``.
+line at fault. Conventions (``docs/architecture.md``): image/array row 0 is map row ``y = 0``;
+cells are ``(x, y)``.
 """
 
 from __future__ import annotations

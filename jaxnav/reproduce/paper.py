@@ -1,7 +1,7 @@
 """The paper's published numbers (section IV), as printed, for the tables we reproduce.
 
 Pure data: no imports beyond the standard library, so that the benchmarks can use it too.
-Cells are 1-based ``(x, y)`` as printed in Table 1; :func:`groups_0based` subtracts 1 (DESIGN §2).
+Cells are 1-based ``(x, y)`` as printed in Table 1; :func:`groups_0based` subtracts 1.
 """
 
 from __future__ import annotations

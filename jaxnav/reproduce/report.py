@@ -637,7 +637,7 @@ def _differs_section(tables, extra, meta) -> list[str]:
                     "ours are many seeded encounters timed to meet the robot head-on or across "
                     "its path, at the paper's robot limits (1 m/s, 0.2 m/s^2, 20 deg/s, "
                     "50 deg/s^2), and the obstacles do not give way (their motion is fixed by "
-                    "the scenario, DESIGN §4), so a robot that stops can still be reached."))
+                    "the scenario), so a robot that stops can still be reached."))
     none_, pred = dabl.get("none", {}), dabl.get("predict_obstacles", {})
     if none_ and pred:
         L.append(f"- **DWA improvements.** Without obstacle prediction the collision rate is "

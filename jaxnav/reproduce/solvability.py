@@ -1,7 +1,7 @@
 """How many navigation scenarios can be solved at all: space-time reachability of an omniscient,
 holonomic disc robot.
 
-The navigation target (DESIGN §3, ``jaxnav reproduce --navigation``) asks the improved planner to
+The navigation target (``jaxnav reproduce --navigation``) asks the improved planner to
 reach the goal in >= 95 % of generated scenarios. This module bounds what *any* planner can
 reach on them, so that a shortfall can be read as the planner's or the scenarios'.
 

@@ -338,9 +338,9 @@ def simulate(scenarios: Sequence[Scenario | str | os.PathLike] | Scenario | str 
             not on the map (module docstring); False runs the paper's integration as printed.
 
     Returns:
-        dicts with DESIGN §4's episode-result keys: ``scenario, planner, success, collision,
-        reason, travel_time, path_length, min_clearance, steps, robot_radius, goal_tolerance,
-        compute_time_s, global_path, key_nodes, trajectory``; and extras: ``stuck``,
+        dicts with the episode-result keys of the result format: ``scenario, planner, success,
+        collision, reason, travel_time, path_length, min_clearance, steps, robot_radius,
+        goal_tolerance, compute_time_s, global_path, key_nodes, trajectory``; and extras: ``stuck``,
         ``truncated``, ``recovering_steps``, ``max_stall_s``, ``cumulative_abs_domega`` (rad/s),
         ``cumulative_abs_dheading`` (rad), ``turn_angle_deg``, ``replans``,
         ``replan_failures``, ``recovery_turn_steps``, ``recovery_back_off_steps``,

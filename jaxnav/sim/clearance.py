@@ -1,9 +1,9 @@
 """Exact clearance of the robot disc, as the simulator measures it (not the DWA's lower bound).
 
 Static part: the exact Euclidean distance from a point to the nearest blocked cell square, the
-outside of the map counting as blocked (DESIGN §2). The DWA scores candidates with a cheap
-distance-field lower bound; the simulator must report the true value (DESIGN §4 ``min_clearance``)
-and detect contact exactly, so it uses a row scan:
+outside of the map counting as blocked. The DWA scores candidates with a cheap
+distance-field lower bound; the simulator must report the true value (the result's
+``min_clearance``) and detect contact exactly, so it uses a row scan:
 
 For every row ``y'`` the nearest blocked square along x to a point in column ``cx`` is the nearest
 blocked column at or left of ``cx`` or at or right of it (the per-axis distance

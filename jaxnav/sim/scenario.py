@@ -1,4 +1,4 @@
-"""Scenarios: one navigation task each, and the ``jaxnav-scenario/1`` JSON format (DESIGN §4).
+"""Scenarios: one navigation task each, and the ``jaxnav-scenario/1`` JSON format.
 
 A :class:`Scenario` is a host-side, frozen description: the static map, the start pose, the goal,
 the dynamic obstacles (whose motion is fixed by the file, whatever the robot does), the time limit
@@ -20,7 +20,7 @@ File format (every key below is checked; unknown keys are errors at every level)
     }
 
 - ``map.rows`` use ``.map`` characters (``.GS`` free, ``@OTW`` blocked; ``#`` is accepted as
-  blocked too, as in DESIGN's example); row 0 is ``y = 0``. ``map.resolution`` (m per cell, > 0)
+  blocked too); row 0 is ``y = 0``. ``map.resolution`` (m per cell, > 0)
   is required with ``rows``; with ``file`` (relative to the JSON's folder, or absolute; any format
   :func:`jaxnav.maps.load_map` reads) it is optional and overrides the file's own.
 - Obstacle kinds and their keys (``appear_at`` optional everywhere, default 0 s, >= 0):
@@ -81,13 +81,13 @@ _OBSTACLE_KEYS = {
     "route": (("kind", "waypoints", "speed", "radius"),
               ("appear_at", "at_end", "reactive", "yield_gap")),
 }
-# '#' is what DESIGN's example uses for walls; Grid.from_rows speaks MovingAI, so translate.
+# '#' is what the format's example uses for walls; Grid.from_rows speaks MovingAI, so translate.
 _ROW_ALIASES = str.maketrans({"#": "@"})
 
 
 @dataclass(frozen=True)
 class ObstacleSpec:
-    """One dynamic obstacle (a disc). Motion is a function of time only (DESIGN §4):
+    """One dynamic obstacle (a disc). Motion is a function of time only:
 
     - ``linear``: ``p(t) = position + velocity * t``
     - ``sinusoidal``: ``p(t) = position + velocity * t + amplitude * sin(2 pi t / period) * n``,

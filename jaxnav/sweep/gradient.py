@@ -277,7 +277,7 @@ def clipped_mean_gradient(g, ok, clip: float):
     Returns ``(mean (d,), standard error, norms (B,), n_ok)``: the standard error is the norm of
     the per-coordinate standard errors of that mean over the episodes (NaN below two finite
     episodes). ``|mean| / standard error`` below about 1 means the minibatch does not determine
-    the direction: the step is mostly noise (docs/measurements/compare_methods.md, session 7).
+    the direction: the step is mostly noise (docs/measurements/compare_methods.md).
     """
     import jax.numpy as jnp
     g = jnp.where(ok[:, None], g, 0.0)
