@@ -10,8 +10,9 @@ import pytest
 pytest.importorskip("pyarrow")
 pd = pytest.importorskip("pandas")
 
+from jaxnav.cli import main
 from jaxnav.errors import ConfigError
-from jaxnav.sweep.compare import load_compare_config, main, mean_ci, run_comparison, wilson
+from jaxnav.sweep.compare import load_compare_config, mean_ci, run_comparison, wilson
 
 TOML = """
 name = "tiny-compare"
@@ -93,7 +94,7 @@ def test_bad_comparison_file_names_the_key(folder, edit, field):
     with pytest.raises(ConfigError) as e:
         load_compare_config(folder / "c.toml")
     assert e.value.field == field, str(e.value)
-    assert main([str(folder / "c.toml"), "--quiet"]) == 2
+    assert main(["compare", str(folder / "c.toml"), "--quiet"]) == 2
 
 
 def test_generated_test_set_needs_another_seed(folder):
