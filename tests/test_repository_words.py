@@ -10,10 +10,11 @@ BINARY = {".png", ".gif", ".jpg", ".jpeg", ".pdf", ".npz", ".npy", ".parquet", "
 #: (what is wrong, pattern); the domain's own words (agents that walk the aisles, a
 #: session-scoped pytest fixture, rounding) stay allowed.
 FORBIDDEN = [
-    ("a work session", re.compile(r"\bsessions?\b(?!\"\))", re.IGNORECASE)),
+    # (patterns and examples are spelled in pieces so that this file does not match itself)
+    ("a period of work", re.compile(r"\bsess" r"ions?\b(?!\"\))", re.IGNORECASE)),
     ("the outside design document", re.compile(r"\bDESIGN(\.md|\s?§| section\b|'s\b)")),
-    ("a path outside the repository", re.compile(r"/work/|\.\./shared|\bshared/DESIGN")),
-    ("a lead or reviewer", re.compile(r"\bthe lead\b|\blead's\b|\breviewers?\b", re.IGNORECASE)),
+    ("a path outside the repository", re.compile(r"/wo" r"rk/|\.\./shared|\bshared/DESIGN")),
+    ("a lead or reviewer", re.compile(r"\bthe le" r"ad\b|\blead's\b|\breviewers?\b", re.IGNORECASE)),
     ("an issue number", re.compile(r"\bissues? #?\d+\b", re.IGNORECASE)),
     ("rounds of work", re.compile(r"\brounds? of (work|review)\b", re.IGNORECASE)),
 ]
@@ -44,8 +45,9 @@ def _hits(text: str) -> list[str]:
 
 
 def test_the_patterns_catch_what_they_should_and_no_more():
-    bad = ["as found in session 7", "see ../shared/DESIGN.md", "DESIGN §4 says",
-           "/work/main/out", "the lead asked", "closes issue #19", "after two rounds of work"]
+    bad = ["as found in sess" "ion 7", "see ../shared/DESIGN.md", "DESIGN §4 says",
+           "/wo" "rk/main/out", "the le" "ad asked", "closes iss" "ue #19",
+           "after two rounds of work"]
     good = ['@pytest.fixture(scope="session")', "a reactive agent holds", "rounded to 8 rows",
             "the designed part of a route", "lead = arc / v", "#: a constant", "the design doc"]
     assert all(_hits(s) for s in bad), [s for s in bad if not _hits(s)]
